@@ -1,0 +1,71 @@
+"""The antenna beam: where the axis points, the off-boresight angle and the pointing loss."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import LeosteerError
+
+Criterion = Literal["angle", "per-axis"]
+CRITERIA: tuple[str, ...] = ("angle", "per-axis")
+
+
+def check_beamwidth(beamwidth_deg: float) -> None:
+    if not (np.isfinite(beamwidth_deg) and 0.0 < beamwidth_deg <= 180.0):
+        raise LeosteerError(
+            f"beamwidth {beamwidth_deg!r} deg is outside (0, 180]; give the antenna's half-power "
+            "beamwidth in degrees, e.g. --beamwidth 10"
+        )
+
+
+def joint_to_sky(az_joint_deg: npt.ArrayLike, el_joint_deg: npt.ArrayLike
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Rotator axis angles -> the sky direction the antenna points at.
+
+    Beyond el 90 the antenna looks over the zenith: joint (az, el) points at (az + 180, 180 - el).
+    Azimuth overlap (-10, 370) is the same sky azimuth modulo 360.
+    """
+    az = np.asarray(az_joint_deg, dtype=np.float64)
+    el = np.asarray(el_joint_deg, dtype=np.float64)
+    over = el > 90.0
+    sky_az = np.where(over, az + 180.0, az) % 360.0
+    sky_el = np.where(over, 180.0 - el, el)
+    return sky_az, sky_el
+
+
+def _unit(az_deg: np.ndarray, el_deg: np.ndarray) -> np.ndarray:
+    az = np.radians(az_deg)
+    el = np.radians(el_deg)
+    ce = np.cos(el)
+    return np.stack([ce * np.sin(az), ce * np.cos(az), np.sin(el)], axis=-1)
+
+
+def off_boresight_deg(target_az_deg: npt.ArrayLike, target_el_deg: npt.ArrayLike,
+                      axis_az_deg: npt.ArrayLike, axis_el_deg: npt.ArrayLike) -> np.ndarray:
+    """Great-circle angle between two sky directions.
+
+    atan2(|a x b|, a . b) keeps full precision for tiny angles, where arccos of the dot product
+    loses half the digits (arccos(1 - 1e-16) is 1.5e-8 rad however small the angle).
+    """
+    a = _unit(np.asarray(target_az_deg, float), np.asarray(target_el_deg, float))
+    b = _unit(np.asarray(axis_az_deg, float), np.asarray(axis_el_deg, float))
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.sum(a * b, axis=-1)
+    return np.degrees(np.arctan2(cross, dot))
+
+
+def per_axis_error_deg(target_az_joint_deg: npt.ArrayLike, target_el_joint_deg: npt.ArrayLike,
+                       axis_az_deg: npt.ArrayLike, axis_el_deg: npt.ArrayLike) -> np.ndarray:
+    """What today's trackers check: the larger of |d_az| and |d_el| in the rotator's own angles."""
+    d_az = (np.asarray(target_az_joint_deg) - np.asarray(axis_az_deg) + 180.0) % 360.0 - 180.0
+    d_el = np.asarray(target_el_joint_deg) - np.asarray(axis_el_deg)
+    return np.maximum(np.abs(d_az), np.abs(d_el))
+
+
+def pointing_loss_db(off_axis_deg: npt.ArrayLike, beamwidth_deg: float) -> np.ndarray:
+    """Parabolic main-lobe model L = 12 (theta / HPBW)^2 dB (3 dB at theta = HPBW/2)."""
+    theta = np.asarray(off_axis_deg, dtype=np.float64)
+    return 12.0 * (theta / beamwidth_deg) ** 2
