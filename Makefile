@@ -11,11 +11,10 @@ $(VENV): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(VENV)
 
-# The main job: plan IRIDIUM 148 over the Prague station from the bundled data.
+# The main job: plan IRIDIUM 148 over the Prague station from the bundled data. Its arguments
+# live in docs/make_run.args so that the README's copy of the output is checked by the tests.
 run: $(VENV)
-	$(BIN)/leosteer plan --satellite "IRIDIUM 148" --station 50.10277778,14.39222222,243 \
-	    --start 2023-03-24T00:00:00Z --end 2023-03-27T00:00:00Z \
-	    --rotator spid-ras --beamwidth 10 --report report
+	eval $(BIN)/leosteer $$(cat docs/make_run.args)
 
 test: $(VENV)
 	$(BIN)/python -m pytest

@@ -1,0 +1,3 @@
+from leosteer.cli import main
+
+main()
