@@ -7,6 +7,7 @@ never drifts from what the tool prints.
 from __future__ import annotations
 
 import json
+import re
 import shlex
 import subprocess
 import sys
@@ -35,7 +36,10 @@ def main() -> None:
     text = (ROOT / "docs" / "README.in.md").read_text()
     run_out = leosteer(*shlex.split(MAKE_RUN.read_text()))
     extra = "".join((ROOT / p).read_text().rstrip() + "\n\n" for p in EXTRA if (ROOT / p).exists())
+    yaesu = leosteer(*shlex.split(re.search(r"^\$ leosteer (.*--rotator yaesu-g5500.*)$", text,
+                                            re.M).group(1)))
     text = (text.replace("@MAKE_RUN_OUTPUT@", run_out.rstrip())
+            .replace("@YAESU_OUTPUT@", yaesu.rstrip())
             .replace("@TRUE_TOTAL@", f"{totals('angle'):g}")
             .replace("@AXIS_TOTAL@", f"{totals('per-axis'):g}")
             .replace("@EXTRA_SECTIONS@\n", extra))

@@ -58,3 +58,11 @@ def test_readme_totals_are_measured(capsys):
     assert f"`normal` loses **{figures['angle']:g} s**" in README
     assert f'"loses" **{figures["per-axis"]:g} s**' in README
     assert figures["per-axis"] > figures["angle"]
+
+
+def test_yaesu_example_output_is_the_real_output(capsys):
+    command = re.search(r"^\$ leosteer (.*--rotator yaesu-g5500.*)$", README, re.M).group(1)
+    assert run(shlex.split(command)) == 0
+    out, err = capsys.readouterr()
+    block = re.search(r"<!-- yaesu-output -->\n```text\n(.*?)\n```", README, re.S)
+    assert (out + err).rstrip() == block.group(1)

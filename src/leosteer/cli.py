@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
@@ -77,8 +78,8 @@ def _emit(text: str, output: str | None) -> None:
 
 def _render_table(table: Table) -> str:
     buf = io.StringIO()
-    Console(file=buf, width=160, highlight=False).print(table)
-    return buf.getvalue()
+    Console(file=buf, width=110, highlight=False).print(table)
+    return "".join(line.rstrip() + "\n" for line in buf.getvalue().splitlines())
 
 
 def _passes_table(passes: list[Pass], title: str) -> Table:
@@ -139,30 +140,31 @@ def _sat_dict(sat: Any) -> dict[str, Any]:
 
 def _plan_table(plan: WindowPlan) -> Table:
     sc = plan.scenario
-    title = (f"{plan.satellite.name} ({plan.satellite.norad_id}), rotator {sc.caps.name} "
-             f"({sc.caps.az_rate_deg_s:g}/{sc.caps.el_rate_deg_s:g} deg/s), beamwidth "
-             f"{sc.beamwidth_deg:g} deg, criterion {sc.criterion}; seconds of link lost per "
-             "strategy; times UTC")
-    table = Table(title=title, title_justify="left")
-    for col in ("#", "AOS (UTC)", "LOS (UTC)", "dur s", "max el", "peak az rate"):
+    title = (f"{plan.satellite.name} ({plan.satellite.norad_id}); rotator {sc.caps.name} "
+             f"{sc.caps.az_rate_deg_s:.3g}/{sc.caps.el_rate_deg_s:.3g} deg/s; beamwidth "
+             f"{sc.beamwidth_deg:g} deg; seconds of link lost (off-boresight > HPBW/2"
+             f"{', per-axis test' if sc.criterion == 'per-axis' else ''}); times UTC")
+    table = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD)
+    for col in ("#", "AOS (UTC)", "dur s", "max el", "az rate"):
         table.add_column(col, justify="right")
     for name in plan.strategies:
-        table.add_column(f"{name} lost s", justify="right")
+        table.add_column(name, justify="right")
     table.add_column("recommended")
     for i, pp in enumerate(plan.passes, start=1):
         cells = []
         for name in plan.strategies:
             m = pp.simulations[name].metrics
-            cells.append(f"{m.outage_s:.0f}" if m.feasible else "infeasible")
-        table.add_row(str(i), format_utc(pp.pass_.aos_s), format_utc(pp.pass_.los_s),
-                      f"{pp.pass_.duration_s:.0f}", f"{pp.pass_.max_elevation_deg:.1f}",
-                      f"{pp.peak_az_rate_deg_s:.2f}", *cells, pp.recommended or "-")
+            cells.append(f"{m.outage_s:.0f}" if m.feasible else "n/a")
+        table.add_row(str(i), format_utc(pp.pass_.aos_s), f"{pp.pass_.duration_s:.0f}",
+                      f"{pp.pass_.max_elevation_deg:.1f}", f"{pp.peak_az_rate_deg_s:.2f}",
+                      *cells, pp.recommended or "-")
     totals = plan.totals()
     n = len(plan.passes)
     table.add_section()
-    table.add_row("total", "", "", "", "", "",
-                  *[f"{totals[s]['outage_s']:.0f} ({totals[s]['passes_kept_whole']:.0f}/{n} whole)"
-                    for s in plan.strategies], "")
+    table.add_row("total", "", "", "", "", *[f"{totals[s]['outage_s']:.0f}" for s in plan.strategies],
+                  "")
+    table.add_row("whole", "", "", "", "",
+                  *[f"{totals[s]['passes_kept_whole']:.0f}/{n}" for s in plan.strategies], "")
     return table
 
 

@@ -22,7 +22,7 @@ from .lookangles import look_angles
 from .passes import Pass
 from .rotator import RotatorCaps
 from .station import Station
-from .strategies import CommandPlan, heuristic_plan, lead_candidates_s
+from .strategies import FLIP_GEOMETRIES, CommandPlan, heuristic_plan, lead_candidates_s
 
 MAX_SAMPLE_RATE_HZ = 100.0
 
@@ -146,11 +146,20 @@ class PassSimulator:
         la = look_angles(self.sat.satrec, self.station, t_s)
         return la.az_deg, la.el_deg
 
-    def heuristic(self, strategy: str, geometry: str, lead_s: float = 0.0) -> CommandPlan:
+    def heuristic(self, strategy: str, geometry: str, lead_s: float = 0.0,
+                  overflow: str = "wrap") -> CommandPlan:
         az, el = self.target_sky(self.cmd_t_s + lead_s)
         prefer = None if self.scenario.start_position is None else self.scenario.start_position[0]
         return heuristic_plan(strategy, geometry, self.cmd_t_s, az, el, self.scenario.caps,
-                              lead_s, prefer)
+                              lead_s, prefer, overflow)
+
+    def run_heuristic(self, strategy: str, geometry: str, lead_s: float = 0.0) -> Simulation:
+        """Simulate a heuristic; a pass too wide for the azimuth range tries both ways out."""
+        sim = self.run(self.heuristic(strategy, geometry, lead_s))
+        if sim.plan.note.startswith("the pass does not fit"):
+            held = self.run(self.heuristic(strategy, geometry, lead_s, overflow="clip"))
+            sim = min(sim, held, key=_rank)
+        return sim
 
     def run(self, plan: CommandPlan) -> Simulation:
         caps = self.scenario.caps
@@ -196,9 +205,9 @@ class PassSimulator:
 
     def simulate(self, strategy: str) -> Simulation:
         if strategy == "normal":
-            return self.run(self.heuristic("normal", "normal"))
+            return self.run_heuristic("normal", "normal")
         if strategy == "flip":
-            return self.run(self.heuristic("flip", "flip"))
+            return min((self.run_heuristic("flip", g) for g in FLIP_GEOMETRIES), key=_rank)
         if strategy == "lead":
             return self._best_lead()
         if strategy == "optimal":
@@ -209,11 +218,11 @@ class PassSimulator:
 
     def _best_lead(self) -> Simulation:
         """Try lead times on each feasible geometry; keep the one that loses least."""
-        geometries = ["normal"] + (["flip"] if self.scenario.caps.can_flip else [])
+        geometries = ["normal"] + (list(FLIP_GEOMETRIES) if self.scenario.caps.can_flip else [])
         best: Simulation | None = None
         for lead in lead_candidates_s(self.peak_az_rate_deg_s, self.scenario.caps):
             for geometry in geometries:
-                sim = self.run(self.heuristic("lead", geometry, float(lead)))
+                sim = self.run_heuristic("lead", geometry, float(lead))
                 if best is None or _rank(sim) < _rank(best):
                     best = sim
         assert best is not None

@@ -2,9 +2,11 @@
 
 - normal: el 0..90; one azimuth branch (e.g. 350 or -10 on a -180..540 rotator) for the whole
   pass, so the pass never crosses an end stop when the range allows it.
-- flip: the elevation axis sweeps 0..180 over the zenith in one vertical plane, so the azimuth
-  never has to swing round at culmination; the half of the pass beyond the zenith is tracked at
-  (az + 180, 180 - el). Needs the elevation axis to reach 180.
+- flip: elevation beyond 90 (needs the elevation axis to reach 180), in the better of two
+  geometries for the pass, both simulated:
+  "flip"   az + 180, el = 180 - el for the whole pass (keeps a pass off an azimuth end stop);
+  "zenith" the elevation axis sweeps 0..180 over the zenith near one vertical plane, so the
+           azimuth does not swing round at culmination (what saves a pass straight overhead).
 - lead: normal or flip geometry, commanding where the satellite will be `lead_s` later.
 - optimal: a planned trajectory (see `optimal.py`).
 A strategy only says where to point; the rotator model decides where the antenna really goes.
@@ -21,7 +23,8 @@ from .rotator import RotatorCaps
 
 STRATEGIES: tuple[str, ...] = ("normal", "flip", "lead", "optimal")
 DEFAULT_STRATEGIES: tuple[str, ...] = ("normal", "flip", "lead")
-GEOMETRIES: tuple[str, ...] = ("normal", "flip")
+GEOMETRIES: tuple[str, ...] = ("normal", "flip", "zenith")
+FLIP_GEOMETRIES: tuple[str, ...] = ("flip", "zenith")
 
 
 @dataclass(frozen=True)
@@ -34,7 +37,7 @@ class CommandPlan:
     cmd_el_deg: np.ndarray
     feasible: bool = True
     lead_s: float = 0.0
-    geometry: str = "normal"  # normal or flip: which side of the zenith the antenna works from
+    geometry: str = "normal"  # one of GEOMETRIES, or "optimal"
     note: str = ""
 
 
@@ -77,9 +80,10 @@ def flip_plane_az_deg(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray) -> float:
 
 def sky_to_geometry(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray, geometry: str,
                     plane_az_deg: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Sky direction -> (azimuth modulo 360, axis elevation) for the normal or flip geometry.
+    """Sky direction -> (azimuth modulo 360, axis elevation) for one of GEOMETRIES.
 
-    flip: of the two axis settings that point at the satellite, (az, el) and
+    flip: the whole pass mirrored over the zenith, (az + 180, 180 - el).
+    zenith: of the two axis settings that point at the satellite, (az, el) and
     (az + 180, 180 - el), the one whose azimuth is nearer the pass's plane. The azimuth then
     stays within 90 deg of the plane and reverses once, at culmination, where a high pass makes
     an azimuth error cost little (the off-boresight angle scales with cos(el)).
@@ -87,6 +91,8 @@ def sky_to_geometry(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray, geometry: st
     az = np.asarray(az_sky_deg, float)
     el = np.asarray(el_sky_deg, float)
     if geometry == "flip":
+        return (az + 180.0) % 360.0, 180.0 - el
+    if geometry == "zenith":
         plane = flip_plane_az_deg(az, el) if plane_az_deg is None else plane_az_deg
         dev = (az - plane + 180.0) % 360.0 - 180.0
         far = np.abs(dev) > 90.0
@@ -96,13 +102,15 @@ def sky_to_geometry(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray, geometry: st
 
 
 def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
-                     prefer_start_deg: float | None = None) -> np.ndarray:
+                     prefer_start_deg: float | None = None, overflow: str = "wrap"
+                     ) -> np.ndarray:
     """Unwrap an azimuth track and place it on one branch of the rotator's range.
 
     A branch that holds the whole track is taken when there is one (nearest to the antenna's
     start position when known, else the one farthest from both end stops). Otherwise the track
-    must unwind once: the branch that keeps most samples in range is taken and the rest are
-    wrapped by 360 deg.
+    cannot stay on one branch: the branch that keeps most samples in range is taken and the rest
+    are either wrapped by 360 deg (`overflow="wrap"`: the rotator unwinds through its range) or
+    held at the end stop (`overflow="clip"`: cheaper when the track only grazes past the stop).
     """
     if az_deg.size == 0:
         return az_deg
@@ -122,18 +130,30 @@ def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
     inside = [np.count_nonzero((track + o >= caps.az_min_deg) & (track + o <= caps.az_max_deg))
               for o in offsets]
     shifted = track + offsets[int(np.argmax(inside))]
+    if overflow == "clip":
+        return np.clip(shifted, caps.az_min_deg, caps.az_max_deg)
     out = (shifted < caps.az_min_deg) | (shifted > caps.az_max_deg)
     wrapped = caps.az_min_deg + np.mod(shifted - caps.az_min_deg, 360.0)
     return np.clip(np.where(out, wrapped, shifted), caps.az_min_deg, caps.az_max_deg)
 
 
+def fits_one_branch(az_deg: np.ndarray, caps: RotatorCaps) -> bool:
+    """Whether the unwrapped track fits the azimuth range on some branch."""
+    if az_deg.size == 0:
+        return True
+    track = np.degrees(np.unwrap(np.radians(np.asarray(az_deg, dtype=np.float64))))
+    return float(track.max() - track.min()) <= caps.az_span_deg and any(
+        track.min() + o >= caps.az_min_deg - 1e-9 and track.max() + o <= caps.az_max_deg + 1e-9
+        for o in 360.0 * np.arange(-3, 4))
+
+
 def geometry_feasible(geometry: str, caps: RotatorCaps) -> bool:
-    return geometry != "flip" or caps.can_flip
+    return geometry == "normal" or caps.can_flip
 
 
 def heuristic_plan(strategy: str, geometry: str, cmd_t_s: np.ndarray, az_sky_deg: np.ndarray,
                    el_sky_deg: np.ndarray, caps: RotatorCaps, lead_s: float = 0.0,
-                   prefer_start_deg: float | None = None) -> CommandPlan:
+                   prefer_start_deg: float | None = None, overflow: str = "wrap") -> CommandPlan:
     """normal/flip/lead: the target's direction (at t + lead) mapped into the rotator's angles.
 
     `az_sky_deg`/`el_sky_deg` are the target's sky direction at `cmd_t_s + lead_s`.
@@ -143,12 +163,15 @@ def heuristic_plan(strategy: str, geometry: str, cmd_t_s: np.ndarray, az_sky_deg
         el_axis = np.clip(el_axis, max(caps.el_min_deg, 0.0), min(caps.el_max_deg, 90.0))
     else:
         el_axis = np.clip(el_axis, caps.el_min_deg, caps.el_max_deg)
-    az_axis = choose_az_branch(az_mod, caps, prefer_start_deg)
+    az_axis = choose_az_branch(az_mod, caps, prefer_start_deg, overflow)
     feasible = geometry_feasible(geometry, caps)
     note = "" if feasible else (
         f"flip needs an elevation range up to 180 deg; this rotator stops at "
         f"{caps.el_max_deg:g} deg"
     )
+    if feasible and not fits_one_branch(az_mod, caps):
+        note = ("the pass does not fit the azimuth range on one branch: "
+                + ("unwinds through the range" if overflow == "wrap" else "waits at the end stop"))
     return CommandPlan(strategy, np.asarray(cmd_t_s, float), az_axis, el_axis, feasible, lead_s,
                        geometry, note)
 
