@@ -8,6 +8,7 @@ import pytest
 from skyfield.api import EarthSatellite, wgs84
 
 from leosteer.elements import select_satellite
+from leosteer.passes import AOS_LOS_TOLERANCE_S as AOS_LOS_TOLERANCE_S_SEARCH
 from leosteer.passes import find_passes, find_passes_many
 from leosteer.station import HorizonMask, Station
 from leosteer.timescale import skyfield_times, skyfield_timescale
@@ -76,7 +77,10 @@ def test_batched_equals_one_by_one(catalog):
     many = find_passes_many(sats, PRAGUE, REF_START_S, REF_START_S + 43200.0, batch_size=16)
     for sat, passes in zip(sats, many, strict=True):
         single = find_passes(sat, PRAGUE, REF_START_S, REF_START_S + 43200.0)
-        assert [round(p.aos_s, 3) for p in passes] == [round(p.aos_s, 3) for p in single]
+        assert len(passes) == len(single)
+        for a, b in zip(passes, single, strict=True):  # same passes, to the search's tolerance
+            assert abs(a.aos_s - b.aos_s) < 2 * AOS_LOS_TOLERANCE_S_SEARCH
+            assert abs(a.los_s - b.los_s) < 2 * AOS_LOS_TOLERANCE_S_SEARCH
 
 
 def test_minimum_elevation_matches_skyfield(iridium148):

@@ -217,7 +217,7 @@ def progress_bar(total: int, description: str, quiet: bool = False
                  ) -> Iterator[Callable[[int], None]]:
     """A progress bar on a terminal; silent when stderr is not a terminal or --quiet."""
     if quiet or not sys.stderr.isatty() or total <= 1:
-        yield lambda n=1: None
+        yield _no_progress
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
@@ -225,4 +225,12 @@ def progress_bar(total: int, description: str, quiet: bool = False
                   MofNCompleteColumn(), TimeRemainingColumn(), console=err_console,
                   transient=True) as progress:
         task = progress.add_task(description, total=total)
-        yield lambda n=1: progress.advance(task, n)
+
+        def advance(n: int = 1) -> None:
+            progress.advance(task, n)
+
+        yield advance
+
+
+def _no_progress(n: int = 1) -> None:
+    return None

@@ -58,6 +58,15 @@ def _teme_to_topocentric(
     station: Station,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(..., 3) TEME km and km/s -> az, el (deg), range (km), range rate (km/s)."""
+    az, el, rng, rate, _ = _teme_to_topocentric_rates(r_teme, v_teme, theta, theta_dot, station)
+    return az, el, rng, rate
+
+
+def _teme_to_topocentric_rates(
+    r_teme: np.ndarray, v_teme: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
+    station: Station,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """As _teme_to_topocentric, plus the elevation rate (deg/s) that the pass search needs."""
     c, s = np.cos(theta), np.sin(theta)
     x, y, z = r_teme[..., 0], r_teme[..., 1], r_teme[..., 2]
     xe = c * x + s * y
@@ -77,7 +86,14 @@ def _teme_to_topocentric(
     az = np.degrees(np.arctan2(east, north)) % 360.0
     el = np.degrees(np.arctan2(up, horiz))
     rate = (dx * vxe + dy * vye + dz * vz) / rng
-    return az, el, rng, rate
+    # d(el)/dt = (u' h - u h') / (h^2 + u^2), h the horizontal distance, h' = (e e' + n n') / h.
+    east_dot = m[0, 0] * vxe + m[0, 1] * vye
+    north_dot = m[1, 0] * vxe + m[1, 1] * vye + m[1, 2] * vz
+    up_dot = m[2, 0] * vxe + m[2, 1] * vye + m[2, 2] * vz
+    horiz_safe = np.maximum(horiz, 1e-9)
+    horiz_dot = (east * east_dot + north * north_dot) / horiz_safe
+    el_rate = np.degrees((up_dot * horiz - up * horiz_dot) / (rng * rng))
+    return az, el, rng, rate, el_rate
 
 
 def look_angles(satrec: Satrec, station: Station, t_s: npt.ArrayLike) -> LookAngles:

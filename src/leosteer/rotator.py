@@ -48,9 +48,9 @@ class RotatorCaps:
             ("controller cycle", "--cycle", self.cycle_s),
         ):
             _check_positive(label, flag, value)
-        for label, value in (("azimuth", self.az_accel_deg_s2), ("elevation", self.el_accel_deg_s2)):
-            if value is not None:
-                _check_positive(f"{label} acceleration", "--accel", value)
+        for axis, accel in (("azimuth", self.az_accel_deg_s2), ("elevation", self.el_accel_deg_s2)):
+            if accel is not None:
+                _check_positive(f"{axis} acceleration", "--accel", accel)
         if not (math.isfinite(self.tolerance_deg) and self.tolerance_deg >= 0.0):
             raise RotatorError(
                 f"tolerance {self.tolerance_deg} deg is not allowed; it must be 0 or more degrees; "

@@ -95,7 +95,6 @@ def dut1_s(t_s: npt.ArrayLike) -> FloatArray:
     lo = np.floor(t.min() / _DUT1_NODE_S) * _DUT1_NODE_S
     hi = np.ceil(t.max() / _DUT1_NODE_S) * _DUT1_NODE_S + _DUT1_NODE_S
     nodes = np.arange(lo, hi + 1.0, _DUT1_NODE_S)
-    ts = skyfield_timescale()
     values = np.atleast_1d(skyfield_times(nodes).dut1)
     return np.interp(t, nodes, values)
 
