@@ -168,3 +168,25 @@ def test_json_follows_the_design_contract(iridium148, ref_passes):
         assert p["aos"].endswith("Z") and p["recommended"] in STRATEGIES
         for name in STRATEGIES:
             assert metric_keys <= set(p["strategies"][name])
+
+
+def test_recommendation_breaks_ties_by_travel_then_commands(iridium148, ref_passes):
+    import dataclasses
+
+    sim = PassSimulator(iridium148, PRAGUE, Scenario(SPID, 10.0), ref_passes[0])
+    base = sim.simulate("normal")
+
+    def variant(**changes):
+        return dataclasses.replace(base, metrics=dataclasses.replace(base.metrics, **changes))
+
+    from leosteer.simulate import recommend
+
+    m = base.metrics
+    assert recommend({"normal": variant(outage_s=3.0), "flip": variant()}) == "flip"
+    assert recommend({"normal": variant(), "lead": variant(az_travel_deg=m.az_travel_deg - 1.0,
+                                                           commands=m.commands - 1)}) == "normal"
+    assert recommend({"normal": variant(), "lead": variant(az_travel_deg=m.az_travel_deg - 30.0)}
+                     ) == "lead"
+    assert recommend({"normal": variant(), "flip": variant(commands=m.commands - 10)}) == "flip"
+    assert recommend({"flip": variant(outage_s=0.0, feasible=False),
+                      "normal": variant(outage_s=5.0)}) == "normal"

@@ -227,7 +227,7 @@ def plan(satellite: Sat = None, tle: Tle = None, celestrak: Celestrak = None,
 
         inputs = {"satellite": f"{sat.name} ({sat.norad_id})", "elements": catalog.source,
                   "window": cc.describe_window(start_s, end_s)}
-        index = write_report(result, Path(report), inputs=inputs)
+        index = write_report(result, Path(report), inputs=inputs, window_s=(start_s, end_s))
         cc.err_console.print(f"report: {index}")
 
 

@@ -234,17 +234,27 @@ def _rank(sim: Simulation) -> tuple[float, float, float, int]:
     return (m.outage_s, round(m.rms_error_deg, 6), m.az_travel_deg + m.el_travel_deg, m.commands)
 
 
+TRAVEL_TIE_DEG = 2.0  # travel differences below this are noise, not a reason to switch
+COMMANDS_TIE = 2  # nor is a command or two
+
+
 def recommend(sims: dict[str, Simulation]) -> str | None:
-    """The feasible strategy with least outage; ties go to less travel, then fewer commands."""
-    feasible = {k: s for k, s in sims.items() if s.metrics.feasible}
+    """The feasible strategy with least outage; ties go to less travel, then fewer commands.
+
+    Travel within TRAVEL_TIE_DEG of the least (and commands within COMMANDS_TIE) count as ties,
+    so that a degree saved by a one-second lead does not displace the plain strategy; remaining
+    ties keep the order given.
+    """
+    feasible = {k: s.metrics for k, s in sims.items() if s.metrics.feasible}
     if not feasible:
         return None
-
-    def key(name: str) -> tuple[float, float, int]:
-        m = feasible[name].metrics
-        return (round(m.outage_s, 6), round(m.az_travel_deg + m.el_travel_deg, 3), m.commands)
-
-    return min(feasible, key=key)
+    least = min(round(m.outage_s, 6) for m in feasible.values())
+    tied = {k: m for k, m in feasible.items() if round(m.outage_s, 6) == least}
+    travel = {k: m.az_travel_deg + m.el_travel_deg for k, m in tied.items()}
+    short = min(travel.values())
+    close = [k for k in tied if travel[k] <= short + TRAVEL_TIE_DEG]
+    fewest = min(tied[k].commands for k in close)
+    return next(k for k in close if tied[k].commands <= fewest + COMMANDS_TIE)
 
 
 @dataclass
