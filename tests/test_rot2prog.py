@@ -140,11 +140,13 @@ def test_driver_on_arbitrary_bytes_raises_only_protocol_error(replies: list[byte
 # --- the driver against the emulated controller (in memory) ---------------------------------
 
 
-def _driver(variant: str = "rot2prog", faults: Faults | None = None, ppd: int | None = None,
-            caps=SPID) -> tuple[Rot2ProgDriver, DirectTransport, VirtualRotator]:
+def _driver(
+    variant: str = "rot2prog", faults: Faults | None = None, ppd: int | None = None, caps=SPID
+) -> tuple[Rot2ProgDriver, DirectTransport, VirtualRotator]:
     rotator = VirtualRotator(caps, 10.0, 20.0, time_scale=1.0)
-    transport = DirectTransport(SpidController(rotator, variant=variant, faults=faults,
-                                               pulses_per_degree=ppd))
+    transport = DirectTransport(
+        SpidController(rotator, variant=variant, faults=faults, pulses_per_degree=ppd)
+    )
     driver = Rot2ProgDriver(transport, caps, variant=variant, post_write_s=0.0)
     return driver, transport, rotator
 
@@ -203,8 +205,9 @@ def test_silent_controller_is_a_link_error_after_retries() -> None:
     assert len(transport.writes) == 4  # Hamlib: 1 try + 3 retries
 
 
-@pytest.mark.parametrize(("az", "el"), [(-181.0, 0.0), (541.0, 0.0), (0.0, -1.0), (0.0, 181.0),
-                                        (float("nan"), 0.0)])
+@pytest.mark.parametrize(
+    ("az", "el"), [(-181.0, 0.0), (541.0, 0.0), (0.0, -1.0), (0.0, 181.0), (float("nan"), 0.0)]
+)
 def test_commands_outside_the_limits_never_reach_the_wire(az: float, el: float) -> None:
     driver, transport, _ = _driver()
     with pytest.raises(RotatorError, match="outside the spid-ras limits"):

@@ -60,7 +60,9 @@ class RotatorDriver(ABC):
         self.close()
 
 
-def check_limits(caps: RotatorCaps, az_deg: float, el_deg: float, *, azimuth_only: bool = False) -> None:
+def check_limits(
+    caps: RotatorCaps, az_deg: float, el_deg: float, *, azimuth_only: bool = False
+) -> None:
     """Raise RotatorError unless (az_deg, el_deg) lies inside the caps' mechanical limits."""
     if not (math.isfinite(az_deg) and caps.az_min_deg <= az_deg <= caps.az_max_deg):
         raise RotatorError(

@@ -94,13 +94,19 @@ class VirtualRotator:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not (math.isfinite(time_scale) and time_scale > 0.0):
-            raise RotatorError(f"time scale {time_scale!r} must be a positive number of "
-                               "simulated seconds per wall second; fix --time-scale")
-        for label, value, lo, hi in (("azimuth", az_deg, caps.az_min_deg, caps.az_max_deg),
-                                     ("elevation", el_deg, caps.el_min_deg, caps.el_max_deg)):
+            raise RotatorError(
+                f"time scale {time_scale!r} must be a positive number of "
+                "simulated seconds per wall second; fix --time-scale"
+            )
+        for label, value, lo, hi in (
+            ("azimuth", az_deg, caps.az_min_deg, caps.az_max_deg),
+            ("elevation", el_deg, caps.el_min_deg, caps.el_max_deg),
+        ):
             if not (math.isfinite(value) and lo <= value <= hi):
-                raise RotatorError(f"start {label} {value!r} deg is outside {caps.name}'s "
-                                   f"{lo:g}..{hi:g} deg; fix --start-position")
+                raise RotatorError(
+                    f"start {label} {value!r} deg is outside {caps.name}'s "
+                    f"{lo:g}..{hi:g} deg; fix --start-position"
+                )
         self.caps = caps
         self.time_scale = time_scale
         self.stall_after_s = stall_after_s
@@ -108,12 +114,30 @@ class VirtualRotator:
         self._wall0 = clock()
         self._t_s = 0.0
         self._lock = threading.Lock()
-        self.az = _Axis(az_deg, 0.0, az_deg, caps.az_rate_deg_s, _accel(caps.az_accel_deg_s2),
-                        caps.az_min_deg, caps.az_max_deg)
-        self.el = _Axis(el_deg, 0.0, el_deg, caps.el_rate_deg_s, _accel(caps.el_accel_deg_s2),
-                        caps.el_min_deg, caps.el_max_deg)
+        self.az = _Axis(
+            az_deg,
+            0.0,
+            az_deg,
+            caps.az_rate_deg_s,
+            _accel(caps.az_accel_deg_s2),
+            caps.az_min_deg,
+            caps.az_max_deg,
+        )
+        self.el = _Axis(
+            el_deg,
+            0.0,
+            el_deg,
+            caps.el_rate_deg_s,
+            _accel(caps.el_accel_deg_s2),
+            caps.el_min_deg,
+            caps.el_max_deg,
+        )
         self._sequential = caps.motion == "sequential"
         self._active = 0  # sequential motion: 0 azimuth moves, 1 elevation (as follow_commands)
+        # Load the compiled kinematics now: the first call costs up to seconds on a busy machine,
+        # longer than a client's 400 ms read timeout if it fell on the first status.
+        advance_axis(0.0, 0.0, 1.0, 1.0, math.inf, 0.5)
+        advance_axis(0.0, 0.0, 1.0, 1.0, 1.0, 0.5)
 
     def sim_time_s(self) -> float:
         return (self._clock() - self._wall0) * self.time_scale
@@ -205,11 +229,14 @@ class SpidController:
         log: Callable[[str], None] | None = None,
     ) -> None:
         if variant not in r2p.VARIANTS:
-            raise RotatorError(f"variant {variant!r} is unknown; use one of "
-                               f"{', '.join(r2p.VARIANTS)} (--variant)")
+            raise RotatorError(
+                f"variant {variant!r} is unknown; use one of {', '.join(r2p.VARIANTS)} (--variant)"
+            )
         if azimuth_mode not in ("shortest", "absolute"):
-            raise RotatorError(f"azimuth mode {azimuth_mode!r} is unknown; use shortest or "
-                               "absolute (--azimuth-mode)")
+            raise RotatorError(
+                f"azimuth mode {azimuth_mode!r} is unknown; use shortest or "
+                "absolute (--azimuth-mode)"
+            )
         self.rotator = rotator
         self.variant = variant
         self.ph = self.pv = pulses_per_degree or pulses_for(rotator.caps)
@@ -252,8 +279,11 @@ class SpidController:
         caps = self.rotator.caps
         here_deg, _ = self.rotator.position()
         base = az_deg % 360.0
-        candidates = [base + 360.0 * k for k in range(-2, 3)
-                      if caps.az_min_deg <= base + 360.0 * k <= caps.az_max_deg]
+        candidates = [
+            base + 360.0 * k
+            for k in range(-2, 3)
+            if caps.az_min_deg <= base + 360.0 * k <= caps.az_max_deg
+        ]
         if not candidates:  # less than a turn of travel and the azimuth is in the gap
             return az_deg
         return min(candidates, key=lambda a: abs(a - here_deg))
@@ -264,8 +294,12 @@ class SpidController:
             frame = r2p.encode_rot1_position(az_deg)
         else:
             # The encoder counts whole pulses, so the reported angle is a multiple of 1/PH.
-            frame = r2p.encode_position(_to_pulse(az_deg, self.ph), _to_pulse(el_deg, self.pv),
-                                        self.ph, self.pv)
+            frame = r2p.encode_position(
+                r2p.quantise_to_pulses(az_deg, self.ph),
+                r2p.quantise_to_pulses(el_deg, self.pv),
+                self.ph,
+                self.pv,
+            )
         if self.faults.garbage:
             frame = bytes([GARBAGE_BYTE]) * len(frame)
         if self.faults.debug_lines and self.variant == "md01":
@@ -276,10 +310,6 @@ class SpidController:
     def _note(self, text: str) -> None:
         if self._log is not None:
             self._log(f"t={self.rotator.sim_time_s():.2f}s {text}")
-
-
-def _to_pulse(angle_deg: float, pulses_per_deg: int) -> float:
-    return math.floor(angle_deg * pulses_per_deg + 0.5) / pulses_per_deg
 
 
 class FrameReader:
@@ -373,8 +403,10 @@ class EmulatorServer:
         try:
             srv = socket.create_server((bind, port), reuse_port=False)
         except OSError as exc:
-            raise LeosteerError(f"cannot listen on {bind}:{port}: {exc.strerror}; choose another "
-                                "--tcp port or --bind address") from None
+            raise LeosteerError(
+                f"cannot listen on {bind}:{port}: {exc.strerror}; choose another "
+                "--tcp port or --bind address"
+            ) from None
         srv.setblocking(False)
         self._sockets.append(srv)
         self._sel.register(srv, selectors.EVENT_READ, ("listen", None))
@@ -482,11 +514,14 @@ def parse_position(text: str) -> tuple[float, float]:
             raise ValueError
         return float(parts[0]), float(parts[1])
     except ValueError:
-        raise LeosteerError(f"--start-position {text!r} is not AZ,EL in degrees, "
-                            "e.g. --start-position 0,90") from None
+        raise LeosteerError(
+            f"--start-position {text!r} is not AZ,EL in degrees, e.g. --start-position 0,90"
+        ) from None
 
 
-def build_server(config: EmulatorConfig, log: Callable[[str], None] | None = None) -> EmulatorServer:
+def build_server(
+    config: EmulatorConfig, log: Callable[[str], None] | None = None
+) -> EmulatorServer:
     """A started server with the configured endpoints open (the caller closes it)."""
     if not config.pty and config.tcp_port is None:
         raise LeosteerError("the emulator needs somewhere to listen; give --pty and/or --tcp PORT")
@@ -498,10 +533,14 @@ def build_server(config: EmulatorConfig, log: Callable[[str], None] | None = Non
         time_scale=config.time_scale,
         stall_after_s=config.stall_after_s,
     )
-    controller = SpidController(rotator, variant=config.variant,
-                                pulses_per_degree=config.pulses_per_degree,
-                                azimuth_mode=config.azimuth_mode, faults=config.faults,
-                                log=log if config.verbose else None)
+    controller = SpidController(
+        rotator,
+        variant=config.variant,
+        pulses_per_degree=config.pulses_per_degree,
+        azimuth_mode=config.azimuth_mode,
+        faults=config.faults,
+        log=log if config.verbose else None,
+    )
     server = EmulatorServer(controller)
     try:
         if config.pty:
@@ -522,8 +561,9 @@ def run_emulator(config: EmulatorConfig, out: TextIO = sys.stdout) -> None:
 
     server = build_server(config, log)
     done = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: done.set())
-                for sig in (signal.SIGTERM, signal.SIGINT)}
+    previous = {
+        sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGTERM, signal.SIGINT)
+    }
     try:
         if server.pty_path is not None:
             print(f"pty: {server.pty_path}", file=out, flush=True)
@@ -531,9 +571,12 @@ def run_emulator(config: EmulatorConfig, out: TextIO = sys.stdout) -> None:
             host, port = server.tcp_address
             print(f"tcp: {host}:{port}", file=out, flush=True)
         caps = server.controller.rotator.caps
-        print(f"rotator: {caps.name} ({server.controller.variant}, "
-              f"PH=PV={server.controller.ph}, time scale {config.time_scale:g})", file=out,
-              flush=True)
+        print(
+            f"rotator: {caps.name} ({server.controller.variant}, "
+            f"PH=PV={server.controller.ph}, time scale {config.time_scale:g})",
+            file=out,
+            flush=True,
+        )
         while not done.wait(0.5):
             pass
     finally:
@@ -543,8 +586,10 @@ def run_emulator(config: EmulatorConfig, out: TextIO = sys.stdout) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m leosteer.drivers.emulator",
-                                description="Emulate a SPID Rot2Prog/MD-01 controller and rotator.")
+    p = argparse.ArgumentParser(
+        prog="python -m leosteer.drivers.emulator",
+        description="Emulate a SPID Rot2Prog/MD-01 controller and rotator.",
+    )
     p.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal")
     p.add_argument("--tcp", type=int, metavar="PORT", help="serve on TCP (0: any free port)")
     p.add_argument("--bind", default="127.0.0.1")
@@ -564,11 +609,19 @@ def _parser() -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     start = parse_position(args.start_position) if args.start_position else (None, None)
     return EmulatorConfig(
-        rotator=args.rotator, variant=args.variant, pty=args.pty, tcp_port=args.tcp,
-        bind=args.bind, time_scale=args.time_scale, start_az_deg=start[0],
-        start_el_deg=start[1], pulses_per_degree=args.pulses_per_degree,
-        azimuth_mode=args.azimuth_mode, stall_after_s=args.stall_after,
-        faults=Faults(garbage=args.garbage, debug_lines=args.debug_lines), verbose=args.verbose,
+        rotator=args.rotator,
+        variant=args.variant,
+        pty=args.pty,
+        tcp_port=args.tcp,
+        bind=args.bind,
+        time_scale=args.time_scale,
+        start_az_deg=start[0],
+        start_el_deg=start[1],
+        pulses_per_degree=args.pulses_per_degree,
+        azimuth_mode=args.azimuth_mode,
+        stall_after_s=args.stall_after,
+        faults=Faults(garbage=args.garbage, debug_lines=args.debug_lines),
+        verbose=args.verbose,
     )
 
 

@@ -87,8 +87,9 @@ def _ascii_count(angle_deg: float, pulses_per_deg: int, axis: str) -> bytes:
 
 def encode_set(az_deg: float, el_deg: float, ph: int, pv: int) -> bytes:
     """Rot2Prog set: H = PH * (360 + az), V = PV * (360 + el) as ASCII digits."""
-    return _command(_ascii_count(az_deg, ph, "azimuth"), ph, _ascii_count(el_deg, pv, "elevation"),
-                    pv, K_SET)
+    return _command(
+        _ascii_count(az_deg, ph, "azimuth"), ph, _ascii_count(el_deg, pv, "elevation"), pv, K_SET
+    )
 
 
 def encode_rot1_set(az_deg: float) -> bytes:
@@ -108,7 +109,10 @@ def encode_stop() -> bytes:
 def encode_position(az_deg: float, el_deg: float, ph: int, pv: int) -> bytes:
     """A controller's position frame (the emulator's reply): tenths of a degree, raw digits."""
     return (
-        bytes([FRAME_START]) + _raw_tenths(az_deg) + bytes([ph]) + _raw_tenths(el_deg)
+        bytes([FRAME_START])
+        + _raw_tenths(az_deg)
+        + bytes([ph])
+        + _raw_tenths(el_deg)
         + bytes([pv, FRAME_END])
     )
 
@@ -177,8 +181,12 @@ def decode_position(frame: bytes) -> Position:
     ph, pv = frame[RSP_PH], frame[RSP_PV]
     for name, value in (("PH", ph), ("PV", pv)):
         if value not in PULSES_PER_DEGREE:
-            raise _bad(what, frame, f"{name} = {value} pulses per degree, expected one of "
-                       f"{', '.join(map(str, PULSES_PER_DEGREE))}")
+            raise _bad(
+                what,
+                frame,
+                f"{name} = {value} pulses per degree, expected one of "
+                f"{', '.join(map(str, PULSES_PER_DEGREE))}",
+            )
     return Position(az_tenths / 10.0 - OFFSET_DEG, el_tenths / 10.0 - OFFSET_DEG, ph, pv)
 
 
@@ -238,8 +246,9 @@ class SerialTransport:
 
         self.url = url
         try:
-            self._port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s,
-                                               write_timeout=timeout_s * 5)
+            self._port = serial.serial_for_url(
+                url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s * 5
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(
                 f"cannot open rotator port {url!r}: {exc}; check the device name "
@@ -294,13 +303,16 @@ class Rot2ProgDriver(RotatorDriver):
         where: str = "",
     ) -> None:
         if variant not in VARIANTS:
-            raise RotatorError(f"controller variant {variant!r} is unknown; use one of "
-                               f"{', '.join(VARIANTS)}")
+            raise RotatorError(
+                f"controller variant {variant!r} is unknown; use one of {', '.join(VARIANTS)}"
+            )
         if pulses_per_degree is not None:
             for p in pulses_per_degree:
                 if p not in PULSES_PER_DEGREE:
-                    raise RotatorError(f"pulses per degree {p!r} is not one of "
-                                       f"{', '.join(map(str, PULSES_PER_DEGREE))}")
+                    raise RotatorError(
+                        f"pulses per degree {p!r} is not one of "
+                        f"{', '.join(map(str, PULSES_PER_DEGREE))}"
+                    )
         self.transport = transport
         self.caps = caps
         self.variant: Variant = variant
@@ -403,8 +415,7 @@ class Rot2ProgDriver(RotatorDriver):
                 self._skip_debug_line(first)
                 continue
             junk = first + self.transport.read(length - 1)
-            raise _bad(f"{self.variant} reply to {what}", junk,
-                       "byte 0 is not 0x57 ('W')")
+            raise _bad(f"{self.variant} reply to {what}", junk, "byte 0 is not 0x57 ('W')")
         raise ProtocolError(
             f"{self.where}: more than {MAX_DEBUG_LINES} MD-01 debug lines before a reply to "
             f"{what}; turn the controller's debug output off"
@@ -418,8 +429,11 @@ class Rot2ProgDriver(RotatorDriver):
                 raise self._no_reply("debug line", bytes(line))
             line += b
             if len(line) > MAX_DEBUG_LINE_BYTES:
-                raise _bad("MD-01 debug line", bytes(line[:32]),
-                           f"no line end within {MAX_DEBUG_LINE_BYTES} bytes")
+                raise _bad(
+                    "MD-01 debug line",
+                    bytes(line[:32]),
+                    f"no line end within {MAX_DEBUG_LINE_BYTES} bytes",
+                )
 
     def _no_reply(self, what: str, got: bytes) -> LinkError:
         return LinkError(

@@ -173,19 +173,24 @@ class RotctldDriver(RotatorDriver):
             self._check_rprt(first, command)
             if n_lines == 0:
                 return []
-            raise ProtocolError(f"{self.where} answered {first!r} to {command!r}, expected "
-                                f"{n_lines} value line(s)")
+            raise ProtocolError(
+                f"{self.where} answered {first!r} to {command!r}, expected {n_lines} value line(s)"
+            )
         if n_lines == 0:
-            raise ProtocolError(f"{self.where} answered {first!r} to {command!r}, expected "
-                                "'RPRT 0'; is that port really rotctld?")
+            raise ProtocolError(
+                f"{self.where} answered {first!r} to {command!r}, expected "
+                "'RPRT 0'; is that port really rotctld?"
+            )
         return [first] + [self._line() for _ in range(n_lines - 1)]
 
     def _line(self) -> str:
         assert self._sock is not None
         while b"\n" not in self._buf:
             if len(self._buf) > MAX_LINE_BYTES:
-                raise ProtocolError(f"{self.where} sent {bytes(self._buf[:60])!r}... with no "
-                                    "line end; is that port really rotctld?")
+                raise ProtocolError(
+                    f"{self.where} sent {bytes(self._buf[:60])!r}... with no "
+                    "line end; is that port really rotctld?"
+                )
             chunk = self._sock.recv(4096)
             if not chunk:
                 raise LinkError(f"{self.where} closed the connection")
@@ -198,13 +203,15 @@ class RotctldDriver(RotatorDriver):
         try:
             code = -int(line.split()[1])
         except (IndexError, ValueError):
-            raise ProtocolError(f"{self.where} answered {line!r} to {command!r}; "
-                                "expected 'RPRT <number>'") from None
+            raise ProtocolError(
+                f"{self.where} answered {line!r} to {command!r}; expected 'RPRT <number>'"
+            ) from None
         if code == 0:
             return
         name, meaning = HAMLIB_ERRORS.get(code, (f"RIG_E{code}", "unknown Hamlib error"))
-        raise HamlibError(f"{self.where} refused {command!r}: RPRT {-code} ({name}: {meaning})",
-                          code)
+        raise HamlibError(
+            f"{self.where} refused {command!r}: RPRT {-code} ({name}: {meaning})", code
+        )
 
     def _angle(self, text: str, axis: str) -> float:
         try:
@@ -212,6 +219,8 @@ class RotctldDriver(RotatorDriver):
         except ValueError:
             value = math.nan
         if not math.isfinite(value):
-            raise ProtocolError(f"{self.where} reported {axis} {text!r}, expected a number of "
-                                "degrees; is that port really rotctld?")
+            raise ProtocolError(
+                f"{self.where} reported {axis} {text!r}, expected a number of "
+                "degrees; is that port really rotctld?"
+            )
         return value
