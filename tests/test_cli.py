@@ -175,3 +175,42 @@ def test_console_script_runs_and_exits_2_without_traceback():
                           timeout=120)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "altitude" in proc.stderr
+
+
+def test_far_window_warns_about_the_elements_age(capsys):
+    code, _, err = cli(capsys, "passes", "--satellite", "IRIDIUM 148", "--station", "50,14",
+                       "--start", "2023-04-20T00:00:00Z", "--duration", "6")
+    assert code == 0
+    assert "warning:" in err and "km" in err
+
+
+def run_on_terminal(args: list[str]) -> str:
+    """Run the console script with a real pseudo-terminal as its stderr and stdout."""
+    import os
+    import pty
+
+    pid, fd = pty.fork()
+    if pid == 0:  # child: the command, on the terminal
+        os.execv(sys.executable, [sys.executable, "-m", "leosteer", *args])
+    chunks = []
+    while True:
+        try:
+            data = os.read(fd, 65536)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.waitpid(pid, 0)
+    return b"".join(chunks).decode("utf-8", "replace")
+
+
+@pytest.mark.timeout(240)
+def test_progress_bar_on_a_terminal_only():
+    args = ["plan", *REF, "--rotator", "spid-ras", "--beamwidth", "10",
+            "--strategies", "normal,flip,lead"]
+    assert "simulating passes" in run_on_terminal(args)
+    assert "simulating passes" not in run_on_terminal([*args, "--quiet"])
+    piped = subprocess.run([sys.executable, "-m", "leosteer", *args], capture_output=True,
+                           text=True, timeout=120)
+    assert piped.returncode == 0 and "simulating passes" not in piped.stderr
