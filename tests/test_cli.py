@@ -214,3 +214,39 @@ def test_progress_bar_on_a_terminal_only():
     piped = subprocess.run([sys.executable, "-m", "leosteer", *args], capture_output=True,
                            text=True, timeout=120)
     assert piped.returncode == 0 and "simulating passes" not in piped.stderr
+
+
+def test_celestrak_download_through_the_command_line(capsys, tmp_path):
+    """A real HTTP server on loopback stands in for CelesTrak's GP service."""
+    import http.server
+    import threading
+
+    body = (TLE_DIR / "iridium148_2023-085.tle").read_bytes()
+    seen = []
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):  # noqa: N802 - the http.server API
+            seen.append(self.path)
+            self.send_response(200)
+            self.send_header("Content-Type", "text/plain")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = f"http://127.0.0.1:{server.server_address[1]}/NORAD/elements/gp.php"
+        args = ["passes", "--celestrak", "43255", "--celestrak-url", url, "--cache-dir",
+                str(tmp_path), *REF, "--format", "json"]
+        code, out, err = cli(capsys, *args)
+        assert code == 0 and len(json.loads(out)["passes"]) == 22
+        assert "CATNR=43255" in seen[0] and "downloaded" in err
+        code, _, _ = cli(capsys, *args)  # the second run is served from the cache
+        assert code == 0 and len(seen) == 1
+    finally:
+        server.shutdown()
+        server.server_close()
