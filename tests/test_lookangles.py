@@ -88,3 +88,35 @@ def test_sgp4_failures_come_back_as_masked_samples(targets):
     assert la.valid[:2].all()
     assert not la.valid[2]
     assert error_reason(int(la.error[2]))
+
+
+DENSE_ANGLE_TOLERANCE_DEG = 1e-4  # Hermite interpolation between SGP4 nodes, against SGP4 itself
+DENSE_RANGE_TOLERANCE_KM = 5e-5  # 5 cm
+DENSE_RANGE_RATE_TOLERANCE_KM_S = 5e-5  # 5 cm/s: SGP4's velocity is not exactly d(position)/dt
+
+
+@pytest.mark.parametrize("name", ["IRIDIUM 148", "LUCKY-7", "ASTROCAST 0.2"])
+def test_dense_track_matches_per_sample_sgp4(targets, name):
+    from leosteer.lookangles import look_angles_dense
+
+    sat = targets[name]
+    t = sat.epoch_s + np.arange(0.0, 86400.0, 1.0)
+    exact = look_angles(sat.satrec, PRAGUE, t)
+    dense = look_angles_dense(sat.satrec, PRAGUE, t)
+    assert np.max(np.abs(exact.el_deg - dense.el_deg)) < DENSE_ANGLE_TOLERANCE_DEG
+    assert np.max(separation_deg(exact.az_deg, exact.el_deg, dense.az_deg, dense.el_deg)
+                  ) < DENSE_ANGLE_TOLERANCE_DEG
+    assert np.max(np.abs(exact.range_km - dense.range_km)) < DENSE_RANGE_TOLERANCE_KM
+    assert np.max(np.abs(exact.range_rate_km_s - dense.range_rate_km_s)
+                  ) < DENSE_RANGE_RATE_TOLERANCE_KM_S
+    unit = dense.enu_unit
+    assert unit is not None
+    np.testing.assert_allclose(np.linalg.norm(unit, axis=1), 1.0, atol=1e-12)
+
+
+def test_dense_track_keeps_sgp4_failures_per_sample(targets):
+    from leosteer.lookangles import look_angles_dense
+
+    sat = targets["ASTROCAST 0.2"]
+    t = sat.epoch_s + 2 * 365.25 * 86400.0 + np.arange(0.0, 600.0, 1.0)
+    assert not look_angles_dense(sat.satrec, PRAGUE, t).valid.any()

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -55,6 +57,34 @@ def off_boresight_deg(target_az_deg: npt.ArrayLike, target_el_deg: npt.ArrayLike
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
     return np.degrees(np.arctan2(cross, dot))
+
+
+def unit_vectors(az_deg: npt.ArrayLike, el_deg: npt.ArrayLike) -> np.ndarray:
+    """(n, 3) east/north/up unit vectors of sky directions (C-contiguous, for the kernel)."""
+    return np.ascontiguousarray(_unit(np.asarray(az_deg, float), np.asarray(el_deg, float)))
+
+
+@numba.njit(cache=True)
+def _off_axes_kernel(target: np.ndarray, az_deg: np.ndarray, el_deg: np.ndarray) -> np.ndarray:
+    out = np.empty(az_deg.shape[0])
+    for i in range(az_deg.shape[0]):
+        a = math.radians(az_deg[i])
+        e = math.radians(el_deg[i])
+        # The same formula holds beyond el 90: cos(el) < 0 turns the axis over the zenith.
+        bx, by, bz = math.cos(e) * math.sin(a), math.cos(e) * math.cos(a), math.sin(e)
+        tx, ty, tz = target[i, 0], target[i, 1], target[i, 2]
+        cx, cy, cz = ty * bz - tz * by, tz * bx - tx * bz, tx * by - ty * bx
+        out[i] = math.degrees(math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz),
+                                         tx * bx + ty * by + tz * bz))
+    return out
+
+
+def off_boresight_from_axes_deg(target_enu: np.ndarray, axis_az_deg: npt.ArrayLike,
+                                axis_el_deg: npt.ArrayLike) -> np.ndarray:
+    """off_boresight_deg for a target given as unit vectors and the rotator's own axis angles
+    (el may exceed 90), in one compiled loop: the simulation's per-sample hot path."""
+    return _off_axes_kernel(target_enu, np.ascontiguousarray(axis_az_deg, dtype=np.float64),
+                            np.ascontiguousarray(axis_el_deg, dtype=np.float64))
 
 
 def per_axis_error_deg(target_az_joint_deg: npt.ArrayLike, target_el_joint_deg: npt.ArrayLike,

@@ -7,6 +7,7 @@ exceeds HPBW/2 (or, for comparison, the per-axis test of today's trackers).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ from . import antenna, kinematics
 from .antenna import Criterion
 from .elements import Satellite
 from .errors import LeosteerError
-from .lookangles import look_angles
+from .lookangles import look_angles_dense
 from .passes import Pass
 from .rotator import RotatorCaps
 from .station import Station
@@ -128,12 +129,24 @@ class PassSimulator:
         self.pass_ = pass_
         self.dt_s = 1.0 / scenario.sample_rate_hz
         n = int(math.floor(pass_.duration_s * scenario.sample_rate_hz + 1e-9)) + 1
-        self.t_s = pass_.aos_s + np.arange(n) * self.dt_s
-        la = look_angles(sat.satrec, station, self.t_s)
-        self.target_az_deg, self.target_el_deg, self.range_km = la.az_deg, la.el_deg, la.range_km
         cycle = scenario.caps.cycle_s
         n_cmd = int(math.ceil(pass_.duration_s / cycle - 1e-9)) + 1
         self.cmd_t_s = pass_.aos_s + np.arange(n_cmd) * cycle
+        same_grid = cycle == self.dt_s  # commands on the sample instants: one track for both
+        grid = pass_.aos_s + np.arange(max(n, n_cmd) if same_grid else n) * self.dt_s
+        la = look_angles_dense(sat.satrec, station, grid)
+        self.t_s = grid[:n]
+        self.valid = bool(la.valid.all())  # False: SGP4 fails during the pass (decay)
+        self.target_az_deg, self.target_el_deg = la.az_deg[:n], la.el_deg[:n]
+        self.range_km = la.range_km[:n]
+        if same_grid:
+            self._cmd_sky = (la.az_deg[:n_cmd], la.el_deg[:n_cmd])
+        else:
+            cmd = look_angles_dense(sat.satrec, station, self.cmd_t_s)
+            self._cmd_sky = (cmd.az_deg, cmd.el_deg)
+        self._target_enu = (la.enu_unit[:n] if la.enu_unit is not None else
+                            antenna.unit_vectors(self.target_az_deg, self.target_el_deg))
+        self._runs: dict[tuple[Scenario, int, float, float], Simulation] = {}
 
     @property
     def peak_az_rate_deg_s(self) -> float:
@@ -143,7 +156,9 @@ class PassSimulator:
         return float(np.max(np.abs(d_az)) / self.dt_s)
 
     def target_sky(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        la = look_angles(self.sat.satrec, self.station, t_s)
+        if t_s.shape == self.cmd_t_s.shape and np.array_equal(t_s, self.cmd_t_s):
+            return self._cmd_sky
+        la = look_angles_dense(self.sat.satrec, self.station, t_s)
         return la.az_deg, la.el_deg
 
     def heuristic(self, strategy: str, geometry: str, lead_s: float = 0.0,
@@ -162,6 +177,20 @@ class PassSimulator:
         return sim
 
     def run(self, plan: CommandPlan) -> Simulation:
+        """Simulate a plan; plans with the same commands (a zenith flip of a pass that never
+        nears the zenith is the normal plan) are simulated once."""
+        key = (self.scenario, plan.cmd_t_s.size, float(plan.cmd_az_deg.sum()),
+               float(plan.cmd_el_deg.sum()))
+        done = self._runs.get(key)
+        if done is None or not _same_commands(done.plan, plan):
+            done = self._runs[key] = self._run(plan)
+        if done.plan is plan:
+            return done
+        metrics = dataclasses.replace(done.metrics, feasible=plan.feasible, lead_s=plan.lead_s,
+                                      geometry=plan.geometry)
+        return dataclasses.replace(done, strategy=plan.strategy, plan=plan, metrics=metrics)
+
+    def _run(self, plan: CommandPlan) -> Simulation:
         caps = self.scenario.caps
         if self.scenario.start_position is not None:
             start_az, start_el = self.scenario.start_position
@@ -177,8 +206,7 @@ class PassSimulator:
     def _measure(self, plan: CommandPlan, az: np.ndarray, el: np.ndarray, commands: int,
                  trav_az: float, trav_el: float) -> Simulation:
         sc = self.scenario
-        sky_az, sky_el = antenna.joint_to_sky(az, el)
-        err = antenna.off_boresight_deg(self.target_az_deg, self.target_el_deg, sky_az, sky_el)
+        err = antenna.off_boresight_from_axes_deg(self._target_enu, az, el)
         if sc.criterion == "per-axis":
             flip = el > 90.0
             t_az = np.where(flip, self.target_az_deg + 180.0, self.target_az_deg)
@@ -227,6 +255,11 @@ class PassSimulator:
                     best = sim
         assert best is not None
         return best
+
+
+def _same_commands(a: CommandPlan, b: CommandPlan) -> bool:
+    return (np.array_equal(a.cmd_t_s, b.cmd_t_s) and np.array_equal(a.cmd_az_deg, b.cmd_az_deg)
+            and np.array_equal(a.cmd_el_deg, b.cmd_el_deg))
 
 
 def _rank(sim: Simulation) -> tuple[float, float, float, int]:

@@ -14,6 +14,7 @@ A strategy only says where to point; the rotator model decides where the antenna
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ STRATEGIES: tuple[str, ...] = ("normal", "flip", "lead", "optimal")
 DEFAULT_STRATEGIES: tuple[str, ...] = ("normal", "flip", "lead")
 GEOMETRIES: tuple[str, ...] = ("normal", "flip", "zenith")
 FLIP_GEOMETRIES: tuple[str, ...] = ("flip", "zenith")
+PLANE_SAMPLES = 1000
 
 
 @dataclass(frozen=True)
@@ -57,23 +59,22 @@ def parse_strategies(text: str) -> tuple[str, ...]:
 def flip_plane_az_deg(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray) -> float:
     """Azimuth of the vertical plane that stays closest to the whole track.
 
-    A pass over the zenith lies close to a vertical plane; the flip holds the azimuth axis on
+    A pass over the zenith lies close to a vertical plane; the flip holds the azimuth axis near
     that plane and lets the elevation axis carry the satellite across the sky. The plane is the
-    one that minimises the largest out-of-plane angle asin(cos el * sin(az - A)).
+    least-squares one through the horizontal projections (cos el sin az, cos el cos az) of the
+    track: the low parts of the pass, where an azimuth error costs most, weigh most. With u the
+    plane's horizontal direction, sum (u . h)^2 is largest at 2A = atan2(2 sum EN, sum N^2 - E^2).
     """
-    az = np.radians(np.asarray(az_sky_deg, float))
-    ce = np.cos(np.radians(np.asarray(el_sky_deg, float)))
-
-    def worst(a_deg: np.ndarray) -> np.ndarray:
-        return np.max(np.abs(ce[None, :] * np.sin(az[None, :] - np.radians(a_deg)[:, None])),
-                      axis=1)
-
-    coarse = np.arange(0.0, 180.0, 1.0)
-    best = coarse[int(np.argmin(worst(coarse)))]
-    fine = best + np.arange(-1.0, 1.0, 0.01)
-    plane = float(fine[int(np.argmin(worst(fine)))])
+    az_all = np.asarray(az_sky_deg, float)
+    # A thousand samples spread over the pass fix the plane as well as every sample would.
+    pick = slice(None, None, max(1, az_all.size // PLANE_SAMPLES))
+    az = np.radians(az_all[pick])
+    ce = np.cos(np.radians(np.asarray(el_sky_deg, float)[pick]))
+    east, north = ce * np.sin(az), ce * np.cos(az)
+    plane = 0.5 * math.degrees(math.atan2(2.0 * float(np.sum(east * north)),
+                                          float(np.sum(north * north - east * east))))
     # Of the plane's two directions, face the AOS side so that el starts near 0 and ends near 180.
-    if np.cos(az[0] - np.radians(plane)) < 0.0:
+    if np.cos(az[0] - math.radians(plane)) < 0.0:
         plane += 180.0
     return plane % 360.0
 
@@ -101,9 +102,23 @@ def sky_to_geometry(az_sky_deg: np.ndarray, el_sky_deg: np.ndarray, geometry: st
     return az % 360.0, el
 
 
-def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
-                     prefer_start_deg: float | None = None, overflow: str = "wrap"
-                     ) -> np.ndarray:
+def unwrap_deg(az_deg: np.ndarray) -> np.ndarray:
+    """A continuous azimuth track (no 360-degree jumps), starting where the first sample is."""
+    az = np.asarray(az_deg, dtype=np.float64)
+    if az.size < 2:
+        return az.copy()
+    step = np.diff(az)
+    step -= 360.0 * np.round(step / 360.0)
+    out = np.empty_like(az)
+    out[0] = az[0]
+    np.cumsum(step, out=out[1:])
+    out[1:] += az[0]
+    return out
+
+
+def place_on_branch(az_deg: np.ndarray, caps: RotatorCaps,
+                    prefer_start_deg: float | None = None, overflow: str = "wrap"
+                    ) -> tuple[np.ndarray, bool]:
     """Unwrap an azimuth track and place it on one branch of the rotator's range.
 
     A branch that holds the whole track is taken when there is one (nearest to the antenna's
@@ -111,10 +126,11 @@ def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
     cannot stay on one branch: the branch that keeps most samples in range is taken and the rest
     are either wrapped by 360 deg (`overflow="wrap"`: the rotator unwinds through its range) or
     held at the end stop (`overflow="clip"`: cheaper when the track only grazes past the stop).
+    Returns the track in axis angles and whether it fitted one branch.
     """
     if az_deg.size == 0:
-        return az_deg
-    track = np.degrees(np.unwrap(np.radians(np.asarray(az_deg, dtype=np.float64))))
+        return az_deg, True
+    track = unwrap_deg(az_deg)
     track = track - 360.0 * np.floor(track[0] / 360.0)
     lo_t, hi_t = float(track.min()), float(track.max())
     offsets = 360.0 * np.arange(-3, 4)
@@ -126,25 +142,27 @@ def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
         else:
             best = max(fits, key=lambda o: min(lo_t + o - caps.az_min_deg,
                                                caps.az_max_deg - hi_t - o))
-        return track + best
+        return track + best, True
     inside = [np.count_nonzero((track + o >= caps.az_min_deg) & (track + o <= caps.az_max_deg))
               for o in offsets]
     shifted = track + offsets[int(np.argmax(inside))]
     if overflow == "clip":
-        return np.clip(shifted, caps.az_min_deg, caps.az_max_deg)
+        return np.clip(shifted, caps.az_min_deg, caps.az_max_deg), False
     out = (shifted < caps.az_min_deg) | (shifted > caps.az_max_deg)
     wrapped = caps.az_min_deg + np.mod(shifted - caps.az_min_deg, 360.0)
-    return np.clip(np.where(out, wrapped, shifted), caps.az_min_deg, caps.az_max_deg)
+    return np.clip(np.where(out, wrapped, shifted), caps.az_min_deg, caps.az_max_deg), False
+
+
+def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
+                     prefer_start_deg: float | None = None, overflow: str = "wrap"
+                     ) -> np.ndarray:
+    """The track of place_on_branch alone."""
+    return place_on_branch(az_deg, caps, prefer_start_deg, overflow)[0]
 
 
 def fits_one_branch(az_deg: np.ndarray, caps: RotatorCaps) -> bool:
     """Whether the unwrapped track fits the azimuth range on some branch."""
-    if az_deg.size == 0:
-        return True
-    track = np.degrees(np.unwrap(np.radians(np.asarray(az_deg, dtype=np.float64))))
-    return float(track.max() - track.min()) <= caps.az_span_deg and any(
-        track.min() + o >= caps.az_min_deg - 1e-9 and track.max() + o <= caps.az_max_deg + 1e-9
-        for o in 360.0 * np.arange(-3, 4))
+    return place_on_branch(az_deg, caps)[1]
 
 
 def geometry_feasible(geometry: str, caps: RotatorCaps) -> bool:
@@ -163,13 +181,13 @@ def heuristic_plan(strategy: str, geometry: str, cmd_t_s: np.ndarray, az_sky_deg
         el_axis = np.clip(el_axis, max(caps.el_min_deg, 0.0), min(caps.el_max_deg, 90.0))
     else:
         el_axis = np.clip(el_axis, caps.el_min_deg, caps.el_max_deg)
-    az_axis = choose_az_branch(az_mod, caps, prefer_start_deg, overflow)
+    az_axis, fits = place_on_branch(az_mod, caps, prefer_start_deg, overflow)
     feasible = geometry_feasible(geometry, caps)
     note = "" if feasible else (
         f"flip needs an elevation range up to 180 deg; this rotator stops at "
         f"{caps.el_max_deg:g} deg"
     )
-    if feasible and not fits_one_branch(az_mod, caps):
+    if feasible and not fits:
         note = ("the pass does not fit the azimuth range on one branch: "
                 + ("unwinds through the range" if overflow == "wrap" else "waits at the end stop"))
     return CommandPlan(strategy, np.asarray(cmd_t_s, float), az_axis, el_axis, feasible, lead_s,

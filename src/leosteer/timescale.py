@@ -87,16 +87,27 @@ def jd_utc_split(t_s: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     return days + JD_UNIX_EPOCH, (t - days * DAY_S) / DAY_S
 
 
+_DUT1_BY_HOUR: dict[int, float] = {}  # UT1-UTC at whole UTC hours, filled on demand
+
+
 def dut1_s(t_s: npt.ArrayLike) -> FloatArray:
-    """UT1-UTC in seconds at the given instants (interpolated from hourly skyfield values)."""
+    """UT1-UTC in seconds at the given instants (interpolated from hourly skyfield values).
+
+    The hourly values are kept for the life of the process: building skyfield Time objects
+    costs about 100 us a call, more than the rest of a short pass's look angles.
+    """
     t = np.asarray(t_s, dtype=np.float64)
     if t.size == 0:
         return np.zeros_like(t)
-    lo = np.floor(t.min() / _DUT1_NODE_S) * _DUT1_NODE_S
-    hi = np.ceil(t.max() / _DUT1_NODE_S) * _DUT1_NODE_S + _DUT1_NODE_S
-    nodes = np.arange(lo, hi + 1.0, _DUT1_NODE_S)
-    values = np.atleast_1d(skyfield_times(nodes).dut1)
-    return np.interp(t, nodes, values)
+    lo = int(np.floor(t.min() / _DUT1_NODE_S))
+    hi = int(np.ceil(t.max() / _DUT1_NODE_S)) + 1
+    hours = range(lo, hi + 1)
+    missing = [h for h in hours if h not in _DUT1_BY_HOUR]
+    if missing:
+        values = np.atleast_1d(skyfield_times(np.asarray(missing, float) * _DUT1_NODE_S).dut1)
+        _DUT1_BY_HOUR.update(zip(missing, values.tolist(), strict=True))
+    nodes = np.arange(lo, hi + 1) * _DUT1_NODE_S
+    return np.interp(t, nodes, np.fromiter((_DUT1_BY_HOUR[h] for h in hours), float))
 
 
 def skyfield_times(t_s: npt.ArrayLike):  # noqa: ANN201

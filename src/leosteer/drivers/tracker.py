@@ -1,9 +1,14 @@
 """Execute a command schedule on a real (or emulated) rotator and record what it did.
 
-The schedule is the planner's output: command instants (POSIX seconds) and joint angles. Each
-controller cycle the tracker sends the latest command that is due (only when it changed, as the
-simulator does), reads the position back and records a CSV row. It stops the rotator when the
-schedule ends, on SIGINT/SIGTERM, on a stall and on any error.
+The schedule is the planner's output: command instants (POSIX seconds) and joint angles. The
+tracker wakes at each command instant (and at least once a cycle), sends the latest command that
+is due (only when it changed, as the simulator does), reads the position back and records a CSV
+row stamped with the schedule time at which the read began (a SPID samples its encoders when the
+status frame arrives, rotctld forwards `p` at once). It stops the rotator when the schedule
+ends, on SIGINT/SIGTERM, on a stall and on any error.
+
+Wake-ups are computed from the schedule, not from the previous wake-up, so sleep overshoot does
+not accumulate: command k always goes out at its own instant plus that one wake-up's lateness.
 
 Time: with `follow_clock=True` the schedule runs on the real clock (a live pass: commands at
 their own instants). Otherwise it starts as soon as the rotator is pre-positioned and runs
@@ -16,6 +21,7 @@ shortest way to an azimuth: one jump from az 0 to az 300 would end at -60.
 from __future__ import annotations
 
 import csv
+import json
 import math
 import signal
 import threading
@@ -29,22 +35,38 @@ from typing import Literal
 
 import numpy as np
 
+from ..antenna import joint_to_sky, off_boresight_deg
 from ..errors import LeosteerError
 from ..rotator import RotatorCaps
 from .base import LinkError, RotatorDriver, check_limits
 
+try:
+    import termios
+
+    _OS_ERRORS: tuple[type[Exception], ...] = (OSError, termios.error)
+except ImportError:  # not POSIX: pyserial raises OSError subclasses only
+    _OS_ERRORS = (OSError,)
+
+# What closing or stopping a dead link may raise; neither may hide the error that ended the run.
+_CLEANUP_ERRORS: tuple[type[Exception], ...] = (*_OS_ERRORS, LeosteerError)
 EndReason = Literal["end", "signal", "stall", "lost", "error"]
 PREPOSITION_STEP_DEG = 170.0  # < 180: the controller's shortest way is then our way
+RECORD_PREFIX = "# leosteer-track "  # first line of a record: this, then the metadata as JSON
 CSV_COLUMNS = [
     "time_utc",
     "wall_s",
+    "target_az_deg",
+    "target_el_deg",
     "cmd_az_deg",
     "cmd_el_deg",
     "antenna_az_deg",
     "antenna_el_deg",
+    "error_deg",
     "sent",
     "event",
 ]
+# Sky direction (az, el) of the target at a schedule instant, for the record's target columns.
+TargetFn = Callable[[float], tuple[float, float]]
 
 
 class TrackingError(LeosteerError):
@@ -61,14 +83,16 @@ class _Abort(LeosteerError):
 class TrackerOptions:
     time_scale: float = 1.0  # schedule seconds per wall second (replays only)
     follow_clock: bool = False  # True: commands at their own POSIX instants (live passes)
-    cycle_s: float | None = None  # default: the caps' controller cycle
+    cycle_s: float | None = None  # longest gap between reads; default: the controller cycle
     preposition: bool = True
     preposition_timeout_s: float = 300.0  # wall seconds; the slowest rotators need ~3 min
-    stall_cycles: int = 5  # commanded but not moving for this many cycles: a stall
+    stall_cycles: int = 5  # commanded but not moving for this many cycles (of cycle_s): a stall
     arrive_tolerance_deg: float | None = None  # default: two controller resolutions
     reconnects: int = 3
+    reconnect_delay_s: float = 0.5  # wall; times the attempt number (0.5, 1, 1.5 s)
     dry_run: bool = False  # record what would be sent; never touch the rotator
     csv_path: Path | None = None
+    record_metadata: dict[str, object] | None = None  # written as the record's first line
 
 
 @dataclass
@@ -77,6 +101,7 @@ class TrackResult:
     commands_sent: int = 0
     rows: list[dict[str, object]] = field(default_factory=list)
     message: str = ""
+    stopped: bool = False  # the controller acknowledged the final stop
 
 
 class Tracker:
@@ -90,6 +115,7 @@ class Tracker:
         *,
         reconnect: Callable[[], RotatorDriver] | None = None,
         caps: RotatorCaps | None = None,  # needed when driver is None (a dry run)
+        target: TargetFn | None = None,  # fills the record's target and error columns
         clock: Callable[[], float] = time.time,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
@@ -102,6 +128,8 @@ class Tracker:
         self.el_deg = np.asarray(cmd_el_deg, dtype=np.float64)
         self.opt = options or TrackerOptions()
         self.reconnect = reconnect
+        self.target = target
+        self._wall0 = 0.0  # wall clock at the first command of a replay
         self.clock = clock
         self.sleep = sleep
         self._stop_requested = threading.Event()
@@ -147,7 +175,7 @@ class Tracker:
         Returns why it ended (`reason`, with a user-fit `message` unless it ended normally).
         """
         result = TrackResult("end")
-        writer = _CsvLog(self.opt.csv_path)
+        writer = _CsvLog(self.opt.csv_path, self.opt.record_metadata, self.target)
         try:
             with self._signals():
                 self._run(result, writer)
@@ -165,14 +193,11 @@ class Tracker:
     def _run(self, result: TrackResult, writer: _CsvLog) -> None:
         if self.opt.preposition:
             self._preposition(float(self.az_deg[0]), float(self.el_deg[0]), result, writer)
-        wall0 = self.clock()
-        sched0 = self.t_s[0]
+        self._wall0 = self.clock()
         last_i = -1
-        still = 0
-        prev_pos: tuple[float, float] | None = None
+        stall = _StallWatch()
         while not self._stop_requested.is_set():
-            wall = self.clock()
-            sched = wall if self.opt.follow_clock else sched0 + (wall - wall0) * self.opt.time_scale
+            sched = self._sched_now()
             if sched > self.t_s[-1]:
                 break
             i = int(np.searchsorted(self.t_s, sched, side="right")) - 1
@@ -184,31 +209,44 @@ class Tracker:
                     result.commands_sent += 1
                     sent = True
                 last_i = i
+            cmd_now = (float(self.az_deg[max(i, 0)]), float(self.el_deg[max(i, 0)]))
+            read_at = self._sched_now()
             pos = self._read()
-            cmd_now = (self.az_deg[max(i, 0)], self.el_deg[max(i, 0)])
-            still = self._stall_count(still, prev_pos, pos, cmd_now)
-            prev_pos = pos
-            writer.row(result, sched, wall - wall0, cmd_now, pos, sent, "track")
-            if still >= self.opt.stall_cycles and pos is not None:
-                raise _Abort(
-                    "stall",
-                    f"the rotator stalled: commanded {cmd_now[0]:g}, {cmd_now[1]:g} deg but it "
-                    f"stayed at {pos[0]:g}, {pos[1]:g} deg for {still} cycles; check the motors, "
-                    "the end stops and the controller's limits",
-                )
-            scale = 1.0 if self.opt.follow_clock else self.opt.time_scale
-            self._sleep_until(wall + self.cycle_s / scale)
+            event = "track" if i >= 0 else "wait"
+            writer.row(result, read_at, self.clock() - self._wall0, cmd_now, pos, sent, event)
+            self._check_stall(stall, read_at, pos, cmd_now)
+            self._sleep_until(self._wall_at(self._next_wake(i, sched)))
         if self._stop_requested.is_set():
             result.reason = "signal"
 
-    def _stall_count(self, still: int, prev, pos, cmd) -> int:
-        if self.opt.dry_run or prev is None or pos is None:
-            return 0
-        off = max(abs(pos[0] - cmd[0]), abs(pos[1] - cmd[1]))
-        moved = max(abs(pos[0] - prev[0]), abs(pos[1] - prev[1]))
-        if off > self.tolerance_deg and moved < 0.5 * self.caps.resolution_deg:
-            return still + 1
-        return 0
+    def _sched_now(self) -> float:
+        """The schedule instant now: the clock itself, or a scaled replay from the first command."""
+        wall = self.clock()
+        if self.opt.follow_clock:
+            return wall
+        return float(self.t_s[0]) + (wall - self._wall0) * self.opt.time_scale
+
+    def _wall_at(self, sched_s: float) -> float:
+        if self.opt.follow_clock:
+            return sched_s
+        return self._wall0 + (sched_s - float(self.t_s[0])) / self.opt.time_scale
+
+    def _next_wake(self, i: int, sched_s: float) -> float:
+        """The next command instant, or one cycle on when commands are further apart."""
+        upcoming = float(self.t_s[i + 1]) if i + 1 < self.t_s.size else math.inf
+        return min(upcoming, sched_s + self.cycle_s)
+
+    def _check_stall(
+        self, watch: _StallWatch, sched_s: float, pos: tuple[float, float] | None, cmd
+    ) -> None:
+        still_s = watch.still_s(sched_s, pos, cmd, self.tolerance_deg, self.caps.resolution_deg)
+        if pos is not None and still_s >= self.opt.stall_cycles * self.cycle_s:
+            raise _Abort(
+                "stall",
+                f"the rotator stalled: commanded {cmd[0]:g}, {cmd[1]:g} deg but it stayed at "
+                f"{pos[0]:g}, {pos[1]:g} deg for {still_s:.1f} s; check the motors, the end "
+                "stops and the controller's limits",
+            )
 
     def _preposition(self, az: float, el: float, result: TrackResult, writer: _CsvLog) -> None:
         if self.opt.dry_run:
@@ -216,14 +254,19 @@ class Tracker:
             return
         here = self._read()
         assert here is not None
-        deadline = self.clock() + self.opt.preposition_timeout_s
+        wall0 = self.clock()
+        deadline = wall0 + self.opt.preposition_timeout_s
+        stall = _StallWatch()
         for waypoint in preposition_waypoints(here[0], az):
             self._set(waypoint, el)
             result.commands_sent += 1
             while True:
                 pos = self._read()
-                writer.row(result, self.t_s[0], 0.0, (waypoint, el), pos, False, "preposition")
+                wall_s = self.clock() - wall0
+                writer.row(result, self.t_s[0], wall_s, (waypoint, el), pos, False, "preposition")
                 assert pos is not None
+                # Stall time on the schedule's scale, as in tracking (a replay runs faster).
+                self._check_stall(stall, wall_s * self.opt.time_scale, pos, (waypoint, el))
                 if max(abs(pos[0] - waypoint), abs(pos[1] - el)) <= self.tolerance_deg:
                     break
                 if self._stop_requested.is_set():
@@ -247,24 +290,42 @@ class Tracker:
         return self._call(lambda d: d.get_position())
 
     def _call(self, action: Callable[[RotatorDriver], object]):
-        """Run a driver call; on a lost link reconnect (bounded) and try it again."""
+        """Run a driver call; on a lost link reconnect (bounded, with a pause) and try again.
+
+        A raw OS error from a driver (a pseudo-terminal whose other end died raises termios.error
+        from tcflush) means the same thing as a LinkError: the port is gone.
+        """
         if self.opt.dry_run:
             return None
+        error: LinkError | None = None
         for attempt in range(self.opt.reconnects + 1):
+            if attempt:
+                if self.reconnect is None:
+                    break
+                self.sleep(self.opt.reconnect_delay_s * attempt)  # a USB adapter re-enumerating
+                try:
+                    self._replace_driver()
+                except LinkError as exc:
+                    error = exc
+                    continue
             try:
                 return action(self.driver)  # type: ignore[arg-type]
-            except LinkError:
-                if self.reconnect is None or attempt == self.opt.reconnects:
-                    raise
-                self._replace_driver()
-        return None
+            except LinkError as exc:
+                error = exc
+            except _OS_ERRORS as exc:
+                error = LinkError(f"the rotator port failed: {exc}")
+        assert error is not None
+        if self.reconnect is None:
+            raise error
+        raise LinkError(f"{error}; gave up after {self.opt.reconnects} reconnects")
 
     def _replace_driver(self) -> None:
         assert self.reconnect is not None
-        if self.driver is not None:
+        old, self.driver = self.driver, None  # a failed reconnect leaves no stale driver
+        if old is not None:
             try:
-                self.driver.close()
-            except (OSError, LeosteerError):
+                old.close()
+            except _CLEANUP_ERRORS:
                 pass
         self.driver = self.reconnect()
 
@@ -274,8 +335,9 @@ class Tracker:
             return
         try:
             pos = self.driver.stop()
-        except (OSError, LeosteerError):
+        except _CLEANUP_ERRORS:
             return
+        result.stopped = True
         writer.row(result, math.nan, math.nan, (math.nan, math.nan), pos, False, result.reason)
 
     def _sleep_until(self, wall: float) -> None:
@@ -318,23 +380,64 @@ def _iso(t_s: float) -> str:
     )
 
 
+class _StallWatch:
+    """How long the rotator has been off its command without moving (schedule seconds)."""
+
+    def __init__(self) -> None:
+        self.anchor: tuple[float, float] | None = None
+        self.since_s = 0.0
+
+    def still_s(
+        self, sched_s: float, pos, cmd, tolerance_deg: float, resolution_deg: float
+    ) -> float:
+        if pos is None:
+            self.anchor = None
+            return 0.0
+        off = max(abs(pos[0] - cmd[0]), abs(pos[1] - cmd[1]))
+        moved = (
+            math.inf
+            if self.anchor is None
+            else max(abs(pos[0] - self.anchor[0]), abs(pos[1] - self.anchor[1]))
+        )
+        if off <= tolerance_deg or moved >= 0.5 * resolution_deg:
+            self.anchor, self.since_s = pos, sched_s  # arrived, or still on its way
+            return 0.0
+        return sched_s - self.since_s
+
+
 class _CsvLog:
-    def __init__(self, path: Path | None) -> None:
+    def __init__(
+        self,
+        path: Path | None,
+        metadata: dict[str, object] | None = None,
+        target: TargetFn | None = None,
+    ) -> None:
         self._file = open(path, "w", newline="", encoding="utf-8") if path else None
         self._csv = csv.writer(self._file) if self._file else None
+        self._target = target
+        if self._file and metadata is not None:
+            self._file.write(RECORD_PREFIX + json.dumps(metadata, separators=(",", ":")) + "\n")
         if self._csv:
             self._csv.writerow(CSV_COLUMNS)
 
     def row(
         self, result: TrackResult, sched_s: float, wall_s: float, cmd, pos, sent: bool, event: str
     ) -> None:
+        t_az, t_el = self._sky(sched_s)
+        error = math.nan
+        if pos is not None and math.isfinite(t_az):
+            a_az, a_el = joint_to_sky(pos[0], pos[1])
+            error = float(off_boresight_deg(t_az, t_el, a_az, a_el))
         rec: dict[str, object] = {
             "time_utc": _iso(sched_s),
             "wall_s": round(wall_s, 3),
+            "target_az_deg": _num(t_az),
+            "target_el_deg": _num(t_el),
             "cmd_az_deg": cmd[0],
             "cmd_el_deg": cmd[1],
             "antenna_az_deg": "" if pos is None else pos[0],
             "antenna_el_deg": "" if pos is None else pos[1],
+            "error_deg": _num(error),
             "sent": int(sent),
             "event": event,
         }
@@ -343,6 +446,15 @@ class _CsvLog:
             self._csv.writerow(rec.values())
             self._file.flush()  # type: ignore[union-attr]  # a killed run keeps what it did
 
+    def _sky(self, sched_s: float) -> tuple[float, float]:
+        if self._target is None or not math.isfinite(sched_s):
+            return math.nan, math.nan
+        return self._target(sched_s)
+
     def close(self) -> None:
         if self._file:
             self._file.close()
+
+
+def _num(value: float) -> object:
+    return round(float(value), 4) if math.isfinite(value) else ""
