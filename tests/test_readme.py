@@ -66,3 +66,23 @@ def test_yaesu_example_output_is_the_real_output(capsys):
     out, err = capsys.readouterr()
     block = re.search(r"<!-- yaesu-output -->\n```text\n(.*?)\n```", README, re.S)
     assert (out + err).rstrip() == block.group(1)
+
+
+def _indented_command(text: str, start: str) -> list[str]:
+    """The indented (4-space) shell command beginning with `start`, continuation lines joined."""
+    block = re.search(r"^    (" + re.escape(start) + r".*?)(?:\n\n|\Z)", text, re.M | re.S)
+    assert block, start
+    return shlex.split(block.group(1).replace("\\\n", " "))[1:]
+
+
+def test_optimal_example_figures_are_measured(capsys):
+    """The README's table of lost seconds on the 83-degree pass at 2 deg/s is a real run."""
+    args = _indented_command(README, "leosteer plan --satellite \"IRIDIUM 148\" --station "
+                                     "50.10277778,14.39222222,243 \\\n        --start "
+                                     "2023-03-24T02:50:00Z")
+    assert run([*args, "--format", "json"]) == 0
+    (p,) = json.loads(capsys.readouterr().out)["passes"]
+    for name in ("normal", "flip", "optimal"):
+        assert f"| {name} | {p['strategies'][name]['outage_s']:g} |" in README
+    lead = p["strategies"]["lead"]
+    assert f"| lead ({lead['lead_s']:g} s) | {lead['outage_s']:g} |" in README

@@ -87,6 +87,29 @@ def off_boresight_from_axes_deg(target_enu: np.ndarray, axis_az_deg: npt.ArrayLi
                             np.ascontiguousarray(axis_el_deg, dtype=np.float64))
 
 
+@numba.njit(cache=True)
+def beam_summary(err_deg: np.ndarray, in_beam: np.ndarray) -> tuple[int, float, float, float, float, int]:
+    """One pass over a pass's samples: (samples lost, max error, sum of squared errors,
+    max error in the beam, sum of squared errors in the beam, samples in the beam)."""
+    lost = 0
+    n_in = 0
+    worst = 0.0
+    sumsq = 0.0
+    worst_in = 0.0
+    sumsq_in = 0.0
+    for i in range(err_deg.shape[0]):
+        e = err_deg[i]
+        worst = max(worst, e)
+        sumsq += e * e
+        if in_beam[i]:
+            n_in += 1
+            worst_in = max(worst_in, e)
+            sumsq_in += e * e
+        else:
+            lost += 1
+    return lost, worst, sumsq, worst_in, sumsq_in, n_in
+
+
 def per_axis_error_deg(target_az_joint_deg: npt.ArrayLike, target_el_joint_deg: npt.ArrayLike,
                        axis_az_deg: npt.ArrayLike, axis_el_deg: npt.ArrayLike) -> np.ndarray:
     """What today's trackers check: the larger of |d_az| and |d_el| in the rotator's own angles."""

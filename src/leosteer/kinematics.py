@@ -191,8 +191,15 @@ def follow_commands(
 
 def quantise(values_deg: np.ndarray, resolution_deg: float, lo: float, hi: float) -> np.ndarray:
     """What the controller can be sent: rounded to its resolution and kept inside the limits."""
-    q = np.round(np.asarray(values_deg, dtype=np.float64) / resolution_deg) * resolution_deg
-    return np.clip(q, lo, hi)
+    return _quantise(np.ascontiguousarray(values_deg, dtype=np.float64), resolution_deg, lo, hi)
+
+
+@numba.njit(cache=True)
+def _quantise(values: np.ndarray, resolution: float, lo: float, hi: float) -> np.ndarray:
+    out = np.empty_like(values)
+    for i in range(values.shape[0]):
+        out[i] = min(max(np.round(values[i] / resolution) * resolution, lo), hi)
+    return out
 
 
 def _accel_or_inf(value: float | None) -> float:

@@ -215,16 +215,17 @@ class PassSimulator:
         else:
             in_beam = err <= sc.half_beam_deg
         loss = antenna.pointing_loss_db(err, sc.beamwidth_deg)
-        lost = ~in_beam
-        intervals = outage_intervals(self.t_s, lost, self.dt_s)
+        n_lost, worst, sumsq, worst_in, sumsq_in, n_in = antenna.beam_summary(err, in_beam)
+        intervals = outage_intervals(self.t_s, ~in_beam, self.dt_s) if n_lost else []
+        loss_per_deg2 = 12.0 / sc.beamwidth_deg ** 2  # the parabolic model, on error statistics
         metrics = Metrics(
-            outage_s=float(np.count_nonzero(lost)) * self.dt_s,
+            outage_s=float(n_lost) * self.dt_s,
             longest_outage_s=max((b - a for a, b in intervals), default=0.0),
             outage_intervals_s=tuple(intervals),
-            max_error_deg=float(err.max(initial=0.0)),
-            rms_error_deg=float(np.sqrt(np.mean(err * err))) if err.size else 0.0,
-            mean_loss_db=float(loss[in_beam].mean()) if in_beam.any() else 0.0,
-            max_loss_db=float(loss[in_beam].max()) if in_beam.any() else 0.0,
+            max_error_deg=worst,
+            rms_error_deg=math.sqrt(sumsq / err.size) if err.size else 0.0,
+            mean_loss_db=loss_per_deg2 * sumsq_in / n_in if n_in else 0.0,
+            max_loss_db=loss_per_deg2 * worst_in * worst_in if n_in else 0.0,
             az_travel_deg=trav_az, el_travel_deg=trav_el, commands=commands,
             feasible=plan.feasible, lead_s=plan.lead_s, geometry=plan.geometry,
         )
