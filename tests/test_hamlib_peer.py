@@ -122,12 +122,15 @@ def rotctld(*args: str) -> Iterator[int]:
 
 
 def _windows(
-    read: Callable[[], tuple[float, float]], until: Callable[[tuple[float, float]], bool]
+    read: Callable[[], tuple[float, float]],
+    until: Callable[[tuple[float, float]], bool],
+    poll_interval_s: float = 0.0,
 ) -> list[tuple[float, float, tuple[float, float]]]:
     """Poll `read` until `until(position)`; (sent, answered, position) per poll, monotonic s."""
     samples = []
     end = time.monotonic() + MOVE_TIMEOUT_S
     while True:
+        time.sleep(poll_interval_s)
         t_sent = time.monotonic()
         pos = read()
         samples.append((t_sent, time.monotonic(), pos))
@@ -191,14 +194,21 @@ def test_rotctld_refuses_limits_with_a_named_code() -> None:
         assert info.value.code in (1, 21)  # RIG_EINVAL in Hamlib 4.5, RIG_ELIMIT later
 
 
+DUMMY_POLL_INTERVAL_S = 0.25
+
+
 def test_our_client_with_the_dummy_rotator() -> None:
     target = (6.0, 3.0)  # the dummy moves 6 deg/s: a second
     with rotctld("-m", "1") as port, RotctldDriver(DUMMY, "127.0.0.1", port) as drv:
         assert drv.info()  # "Dummy rotator" (the wording differs between versions)
         drv.set_position(*target)
+        # Hamlib 4.5's dummy advances by whole elapsed milliseconds per poll and restarts its
+        # clock each time, so back-to-back polls on an idle machine can freeze it: poll as a
+        # tracker does, a few times a second.
         samples = _windows(
             drv.get_position,
             lambda p: abs(p[0] - target[0]) < 0.01 and abs(p[1] - target[1]) < 0.01,
+            poll_interval_s=DUMMY_POLL_INTERVAL_S,
         )
         assert samples[-1][2] == pytest.approx(target, abs=0.01)
         with pytest.raises(RotatorError):

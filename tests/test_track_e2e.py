@@ -39,11 +39,12 @@ import pytest
 
 from leosteer.cli import run
 from leosteer.cli_hardware import plan_job
-from leosteer.drivers.rot2prog import Rot2ProgDriver
-from leosteer.drivers.tracker import RECORD_PREFIX, Tracker, TrackingError
+from leosteer.drivers.emulator import DirectTransport, SpidController, VirtualRotator
+from leosteer.drivers.rot2prog import CMD_K, K_SET, Rot2ProgDriver
+from leosteer.drivers.tracker import RECORD_PREFIX, Tracker, TrackerOptions, TrackingError
 from leosteer.errors import RotatorError
 from leosteer.passes import find_passes
-from leosteer.rotator import load_rotator
+from leosteer.rotator import load_rotator, preset
 from leosteer.simulate import Scenario
 from leosteer.timescale import format_utc_ms
 
@@ -173,7 +174,7 @@ def tracked(culmination: Pass, tmp_path_factory) -> dict[str, tuple[int, Path, s
     runs: dict[str, tuple[subprocess.Popen, Path, Path]] = {}
     with contextlib.ExitStack() as stack:
         native_pty, _ = stack.enter_context(
-            emulator(tmp / "emu-native.log", culmination, NATIVE_SCALE)
+            emulator(tmp / "emu-native.log", culmination, NATIVE_SCALE, "--verbose")
         )
         if "rotctld" in links:
             ham_pty, _ = stack.enter_context(
@@ -183,8 +184,10 @@ def tracked(culmination: Pass, tmp_path_factory) -> dict[str, tuple[int, Path, s
         try:
             for link in links:
                 record = tmp / f"{link}.csv"
-                if link == "native":
-                    args = culmination.track_args(record, NATIVE_SCALE, "--device", native_pty)
+                if link == "native":  # and parks afterwards: free while rotctld's run goes on
+                    args = culmination.track_args(
+                        record, NATIVE_SCALE, "--device", native_pty, "--park"
+                    )
                 else:  # the default strategy (auto: the recommended one) this time
                     args = culmination.track_args(
                         record, ROTCTLD_SCALE, "--rotctld", f"127.0.0.1:{port}", strategy="auto"
@@ -224,6 +227,12 @@ def test_track_natively_over_the_pty_agrees_with_the_simulation(tracked, culmina
     code, record, stderr = tracked["native"]
     c = _check_agreement(code, record, stderr, culmination.caps)
     print("native:", c)
+    # --park: the controller's own log ends with the park position (reached in steps under half
+    # a turn, or this shortest-way controller would have gone to 360) and a stop.
+    log = (record.parent / "emu-native.log").read_text().splitlines()
+    caps = culmination.caps
+    assert log[-2].endswith(f"-> target ({caps.park_az_deg}, {caps.park_el_deg})"), log[-3:]
+    assert log[-1].endswith("stop")
 
 
 # --- faults ---------------------------------------------------------------------------------
@@ -327,6 +336,54 @@ def test_sigterm_stops_the_rotator_and_keeps_the_record(culmination: Pass, tmp_p
     assert "stop" in log.read_text().splitlines()[-1]  # the controller's last command
 
 
+# --- timing, on a simulated clock ----------------------------------------------------------
+
+OVERSHOOT_S = 0.013  # every sleep wakes this late, as on a busy machine
+LIVE_COMMANDS = 40
+
+
+class LateClock:
+    def __init__(self, t0_s: float) -> None:
+        self.now_s = t0_s
+
+    def __call__(self) -> float:
+        return self.now_s
+
+    def sleep(self, dt_s: float) -> None:
+        self.now_s += max(dt_s, 0.0) + OVERSHOOT_S
+
+
+class TimedWire(DirectTransport):
+    def __init__(self, controller: SpidController, clock: LateClock) -> None:
+        super().__init__(controller)
+        self.clock = clock
+        self.sets_s: list[float] = []
+
+    def write(self, data: bytes) -> None:
+        if data[CMD_K] == K_SET:
+            self.sets_s.append(self.clock())
+        super().write(data)
+
+
+def test_a_live_pass_waits_for_aos_and_each_command_leaves_on_time() -> None:
+    spid = preset("spid-ras")
+    clock = LateClock(1000.0)
+    wire = TimedWire(SpidController(VirtualRotator(spid, 0.0, 45.0, clock=clock)), clock)
+    driver = Rot2ProgDriver(wire, spid, post_write_s=0.0)
+    t_s = 1020.0 + np.arange(LIVE_COMMANDS) * spid.cycle_s  # AOS 20 s ahead
+    az = 10.0 + np.arange(LIVE_COMMANDS, dtype=float)
+    options = TrackerOptions(follow_clock=True)
+    tracker = Tracker(driver, t_s, az, np.full(LIVE_COMMANDS, 45.0), options, clock=clock,
+                      sleep=clock.sleep)  # fmt: skip
+    result = tracker.run()
+    assert result.reason == "end", result.message
+    events = [r["event"] for r in result.rows]
+    assert events.index("wait") > events.index("preposition")  # pre-positioned, then waited
+    lateness_s = np.array(wire.sets_s[-LIVE_COMMANDS:]) - t_s
+    # Late by one wake-up's overshoot at most: the delays do not add up over the pass.
+    assert np.all((lateness_s >= 0.0) & (lateness_s <= OVERSHOOT_S + 1e-9)), lateness_s
+
+
 # --- the command line, without a rotator -------------------------------------------------------
 
 
@@ -353,6 +410,13 @@ def test_bad_track_options_are_one_clear_line(
 ) -> None:
     assert run([*culmination.track_args(tmp_path / "r.csv", 1.0), *extra]) == 2
     assert message in " ".join(capsys.readouterr().err.split())
+
+
+def test_a_live_track_of_a_past_pass_is_refused(culmination: Pass, tmp_path: Path, capsys):
+    args = [a for a in culmination.track_args(tmp_path / "r.csv", 1.0) if a != "--start-now"]
+    assert run([*args, "--device", "/dev/null", "--pass", "1"]) == 2
+    assert "replay it with --start-now" in " ".join(capsys.readouterr().err.split())
+    assert not (tmp_path / "r.csv").exists()
 
 
 def test_a_time_scale_needs_start_now(culmination: Pass, tmp_path: Path, capsys) -> None:

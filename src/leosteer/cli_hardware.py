@@ -35,7 +35,7 @@ from .drivers.tracker import RECORD_PREFIX, Tracker, TrackerOptions, TrackResult
 from .elements import Satellite
 from .errors import LeosteerError
 from .passes import Pass, find_passes
-from .rotator import caps_from_mapping
+from .rotator import RotatorCaps, caps_from_mapping
 from .simulate import PassSimulator, Scenario, Simulation, recommend
 from .station import HorizonMask, Station
 from .strategies import parse_strategies
@@ -150,7 +150,7 @@ class TrackJob:
     requested: str
 
     @property
-    def caps(self):  # noqa: ANN201 - RotatorCaps
+    def caps(self) -> RotatorCaps:
         return self.scenario.caps
 
     def schedule(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -262,7 +262,7 @@ def _parse_host_port(text: str) -> tuple[str, int]:
 
 
 def driver_factory(
-    caps: Any, device: str | None, variant: str, baud: int | None, rotctld: str | None
+    caps: RotatorCaps, device: str | None, variant: str, baud: int | None, rotctld: str | None
 ) -> tuple[Callable[[], RotatorDriver], str]:
     """A function that opens the rotator (called again to reconnect), and its description."""
     if bool(device) == bool(rotctld):

@@ -270,9 +270,11 @@ class SerialTransport:
             raise LinkError(f"reading from rotator port {self.url!r} failed: {exc}") from None
 
     def reset_input(self) -> None:
+        import termios  # tcflush on a pty whose other end died raises termios.error, no OSError
+
         try:
             self._port.reset_input_buffer()
-        except (self._serial_error, OSError) as exc:
+        except (self._serial_error, OSError, termios.error) as exc:
             raise LinkError(f"rotator port {self.url!r} failed: {exc}") from None
 
     def close(self) -> None:

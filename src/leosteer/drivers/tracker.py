@@ -198,8 +198,6 @@ class Tracker:
         stall = _StallWatch()
         while not self._stop_requested.is_set():
             sched = self._sched_now()
-            if sched > self.t_s[-1]:
-                break
             i = int(np.searchsorted(self.t_s, sched, side="right")) - 1
             sent = False
             if i >= 0 and i != last_i:
@@ -215,6 +213,8 @@ class Tracker:
             event = "track" if i >= 0 else "wait"
             writer.row(result, read_at, self.clock() - self._wall0, cmd_now, pos, sent, event)
             self._check_stall(stall, read_at, pos, cmd_now)
+            if i == self.t_s.size - 1:
+                break  # the last command went out (however late the wake-up) and was read
             self._sleep_until(self._wall_at(self._next_wake(i, sched)))
         if self._stop_requested.is_set():
             result.reason = "signal"
@@ -263,7 +263,9 @@ class Tracker:
             while True:
                 pos = self._read()
                 wall_s = self.clock() - wall0
-                writer.row(result, self.t_s[0], wall_s, (waypoint, el), pos, False, "preposition")
+                # A live pass pre-positions before AOS, on the clock; a replay at its first instant.
+                stamp = self.clock() if self.opt.follow_clock else self.t_s[0]
+                writer.row(result, stamp, wall_s, (waypoint, el), pos, False, "preposition")
                 assert pos is not None
                 # Stall time on the schedule's scale, as in tracking (a replay runs faster).
                 self._check_stall(stall, wall_s * self.opt.time_scale, pos, (waypoint, el))
