@@ -67,11 +67,15 @@ def unit_vectors(az_deg: npt.ArrayLike, el_deg: npt.ArrayLike) -> np.ndarray:
 @numba.njit(cache=True)
 def _off_axes_kernel(target: np.ndarray, az_deg: np.ndarray, el_deg: np.ndarray) -> np.ndarray:
     out = np.empty(az_deg.shape[0])
+    last_az, last_el = np.nan, np.nan
+    bx = by = bz = 0.0
     for i in range(az_deg.shape[0]):
-        a = math.radians(az_deg[i])
-        e = math.radians(el_deg[i])
-        # The same formula holds beyond el 90: cos(el) < 0 turns the axis over the zenith.
-        bx, by, bz = math.cos(e) * math.sin(a), math.cos(e) * math.cos(a), math.sin(e)
+        if az_deg[i] != last_az or el_deg[i] != last_el:  # a resting antenna: no new trig
+            last_az, last_el = az_deg[i], el_deg[i]
+            a = math.radians(last_az)
+            e = math.radians(last_el)
+            # The same formula holds beyond el 90: cos(el) < 0 turns the axis over the zenith.
+            bx, by, bz = math.cos(e) * math.sin(a), math.cos(e) * math.cos(a), math.sin(e)
         tx, ty, tz = target[i, 0], target[i, 1], target[i, 2]
         cx, cy, cz = ty * bz - tz * by, tz * bx - tx * bz, tx * by - ty * bx
         out[i] = math.degrees(math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz),

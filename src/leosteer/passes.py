@@ -33,7 +33,7 @@ from .timescale import format_utc, jd_utc_split
 STEPS_PER_ORBIT = 12.0
 MAX_STEP_S = 600.0
 MIN_STEP_S = 5.0
-AOS_LOS_TOLERANCE_S = 1e-3
+AOS_LOS_TOLERANCE_S = 1e-5  # Newton converges quadratically: the last step is nearly free
 TCA_TOLERANCE_S = 0.05  # el at TCA is flat: 0.05 s changes the maximum by < 1e-4 deg
 _MAX_ITERATIONS = 60
 

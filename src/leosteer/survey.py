@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 TleRecord = tuple[str, str, str]  # name, line 1, line 2
 FAST_STRATEGIES = ("normal", "flip")
 DEFAULT_SURVEY_STRATEGIES = ("normal", "flip")
-DEFAULT_BATCH_SATS = 256  # one task; find_passes_many scans this many satellites at once
+DEFAULT_BATCH_SATS = 64  # one task: small enough that two workers finish close together
 SUMMARY_NAME = "_summary.csv"  # '_' so that pyarrow's dataset readers skip it
 
 
