@@ -15,14 +15,34 @@ What it measures, all in one run on the same machine:
 
 Goal (issue 7): under 30 s and under 2 GB on this 2-core machine.
 
-Found (2026-12, 2-core Xeon shared with other sessions, load average 3-4 during the run):
-whole catalog 7,417 satellites, 45,767 passes, 59.4 M pass samples: 307 s on 2 workers (goal
-NOT met), peak 313 MB (met); about 5.2 us per pass sample for both strategies (3 simulations per
-pass: normal, flip and zenith), 40x faster than the naive skyfield loop's 206 us per sample
-(measured on 19,112 samples of 5 satellites and extrapolated: 3.4 h). Time grows linearly with
-the catalog (1k 55 s, 2k 110 s, 4k 191 s, all 307 s). SGP4 alone costs 0.9-1.6 us per sample
-here (SDP4 for deep-space orbits), so one core cannot go below ~60 s at 1 Hz; 24 M of the samples
-are GEO satellites that stay up all day. An unloaded in-process run of 1,000 satellites took 24 s.
+Found (2026-12-14, this 2-core machine, nothing else running;
+`.venv/bin/python bench/bench_survey.py`):
+
+    catalog: 7417 satellites (1 skipped), window 24 h, strategies normal,flip, 1 Hz, rotator spid-ras, beamwidth 10 deg
+       1000 satellites, 2 workers:     9.9 s
+       2000 satellites, 2 workers:    17.1 s
+       4000 satellites, 2 workers:    26.4 s
+       7417 satellites, 2 workers:    44.9 s
+       1000 satellites, 1 workers:    15.0 s
+
+    satellites workers   time s  passes     samples us/sample us/strategy-sample  x naive
+          1000       1     15.0    6118     8679769     1.731              0.866      130
+          1000       2      9.9    6118     8679769     1.136              0.568      198
+          2000       2     17.1   12282    16706508     1.021              0.510      220
+          4000       2     26.4   24664    32421287     0.815              0.408      276
+          7417       2     44.9   45767    59388927     0.756              0.378      297
+
+    naive skyfield loop: 225 us per sample, measured on 19112 samples of 5 satellites; extrapolated to the 7417 satellites' 59388927 samples: 3.7 h (target only, no rotator)
+    whole catalog: 44.9 s on 2 workers (goal 30 s: NOT met); peak memory 258 MB (goal 2048 MB: met)
+
+The first version (chunked precomputation, exact SGP4 per sample, a 380-plane flip search) took
+307 s for the whole catalog. What brought it to 45 s: SGP4 at 10 s nodes with a compiled Hermite
+interpolation of the topocentric track, compiled off-boresight and metric loops, a least-squares
+flip plane, identical plans simulated once, 64-satellite tasks. What is left: about 0.65 ms of
+numpy and Python per pass (45,767 passes) and 24 M samples of geostationary satellites that stay
+up all day; a task in a Dask worker also runs some 60 % slower than the same task in-process
+(measured; not explained: the worker's MALLOC_TRIM_THRESHOLD_ and switch interval were ruled
+out). The 30 s goal would need the per-pass heuristics batched across passes.
 """
 
 from __future__ import annotations

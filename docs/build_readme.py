@@ -15,7 +15,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MAKE_RUN = ROOT / "docs" / "make_run.args"
-EXTRA = ["docs/optimal.md", "docs/hardware.md", "docs/survey.md"]
+EXTRA = ["docs/optimal.md", "docs/survey.md", "docs/hardware.md"]
 
 
 def leosteer(*args: str) -> str:
@@ -42,7 +42,8 @@ def main() -> None:
             .replace("@YAESU_OUTPUT@", yaesu.rstrip())
             .replace("@TRUE_TOTAL@", f"{totals('angle'):g}")
             .replace("@AXIS_TOTAL@", f"{totals('per-axis'):g}")
-            .replace("@EXTRA_SECTIONS@\n", extra))
+            .replace("@EXTRA_SECTIONS@\n", extra)
+            .replace("@SPEED_TABLE@", (ROOT / "docs" / "speed.md").read_text().rstrip()))
     (ROOT / "README.md").write_text(text)
 
 
