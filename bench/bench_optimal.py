@@ -9,13 +9,17 @@
 2. A sweep of 6 beamwidths x 4 rates over 3 days of IRIDIUM 148 (22 passes), heuristics only
    (normal, flip, lead). The baseline is the naive loop: `plan_passes` afresh per combination.
 
-Found on the 2-core development machine, shared with other jobs (load average 1-7, so the
-figures are noisy; best of 3 for the 1 deg grid), `python bench/bench_optimal.py`:
-    optimal 1 deg grid: 1.12-1.41 s per pass (goal 1 s: not met here); the brute-force
-        neighbour DP's forward pass alone takes 13.8-17.4 s (ratio 12x)
-    optimal 0.5 deg grid: 9.8 s per pass
-    sweep 6 x 4 x 22 passes, heuristics: 2.6-3.2 s (goal 10 s); the naive loop (plan_passes
-        per combination) 13.6-15.6 s (ratio 4-6x)
+Found on the 2-core development machine, otherwise idle (2026-12-14),
+`python bench/bench_optimal.py`:
+
+    pass: 908 s, max el 83.3 deg
+    optimal 1 deg grid (721 x 181 cells, 910 stages): 1.41 s per pass; brute-force neighbour DP, forward pass alone: 13.81 s (ratio 9.8x)
+    optimal 0.5 deg grid (1441 x 361 cells, 910 stages): 8.33 s per pass
+    sweep 6 x 4 over 22 passes (3 days), heuristics: 0.91 s; naive plan_passes per combination 2.52 s (ratio 2.8x, 1.7 ms per pass and combination)
+
+The 1 s goal for the 1 deg grid is not met (1.1-1.4 s over several runs); the filter is about
+two thirds of the time. Not tried yet: pruning cells whose cost already exceeds the best
+heuristic's, which would shrink each stage to a small box around the satellite on easy passes.
 """
 
 from __future__ import annotations

@@ -13,24 +13,26 @@ ru_maxrss (the process's peak resident set) across it bounds what it needed; a s
 tracemalloc gives the peak of the Python and numpy heap during the search itself.
 
 Measured here once (`.venv/bin/python bench/bench_passes.py`; times in CPU seconds of the
-process; 2-core VM shared with other jobs; Python 3.11, numpy 2.4.6, sgp4 2.27, skyfield 1.55),
+process; 2-core VM, otherwise idle in the last run; Python 3.11, numpy 2.4.6, sgp4 2.27, skyfield 1.55),
 after the pass search moved to an elevation-rate scan at period/12 with Illinois/Newton
 refinement (the first version, a period/80 value scan with bisection, took 15.1 s for (b): 1.9x):
 
-    times: CPU seconds of this process; load average 7.2 at the start, 7.2 at the end, on 2 cores
+    times: CPU seconds of this process; load average 0.2 at the start, 0.4 at the end, on 2 cores
     (a) IRIDIUM 148 over Prague, 30 days from 2023-03-24T00:00:00Z (best of 3)
-        leosteer find_passes           17.9 ms  218 passes
-        skyfield find_events           53.7 ms  218 passes
-        ratio skyfield/leosteer         3.0 x
-        largest gap to skyfield: AOS 0.122 s, TCA 0.121 s, LOS 0.123 s
+        leosteer find_passes           22.2 ms  218 passes
+        skyfield find_events           51.1 ms  218 passes
+        ratio skyfield/leosteer         2.3 x
+        largest gap to skyfield: AOS 0.123 s, TCA 0.121 s, LOS 0.123 s
     (b) 7418 satellites over Prague, 24 h from 2023-03-26T00:00:00Z
-        leosteer find_passes_many      2.67 s   45768 passes, whole catalog
-          of which the coarse scan     0.83 s   (look_angles_many on the scan_step_s grid, timed alone)
-        skyfield find_events           1.00 s   on 200 random satellites (seed 20230326)
-        skyfield, extrapolated        36.98 s   linearly to 7418 satellites (not measured)
-        ratio skyfield/leosteer        13.9 x   (goal >= 10 x: met)
+        leosteer find_passes_many      2.68 s   45768 passes, whole catalog
+          of which the coarse scan     0.74 s   (look_angles_many on the scan_step_s grid, timed alone)
+        skyfield find_events           0.82 s   on 200 random satellites (seed 20230326)
+        skyfield, extrapolated        30.31 s   linearly to 7418 satellites (not measured)
+        ratio skyfield/leosteer        11.3 x   (goal >= 10 x: met)
         agreement on the sample: 200/200 satellites with the same pass count (1217 leosteer vs 1217 skyfield passes; 0 skyfield failures)
-        memory: ru_maxrss 41 MB after imports, 54 MB with the catalog read, +39 MB during find_passes_many; tracemalloc peak of the search 34 MB; process peak 148 MB (goal < 2048 MB: met)
+        memory: ru_maxrss 100 MB after imports, 114 MB with the catalog read, +38 MB during find_passes_many; tracemalloc peak of the search 34 MB; process peak 207 MB (goal < 2048 MB: met)
+
+Over the session's runs the catalog ratio was 11-14x (skyfield's own time varies with the load).
 """
 
 from __future__ import annotations

@@ -11,30 +11,29 @@ then only `PassSimulator.run(plan)` is timed over all passes and strategies and 
 samples x strategies.
 
 Measured here once (`.venv/bin/python bench/bench_plan.py`; times in CPU seconds of the
-process; 2-core Intel Xeon VM shared with other jobs; Python 3.11,
-numpy 2.4.6, numba 0.68.1, skyfield 1.55):
+process; this 2-core VM, otherwise idle; Python 3.11, numpy 2.4.6, numba 0.68.1, skyfield 1.55),
+after the pass tracks moved to Hermite interpolation between SGP4 nodes and the metrics to
+compiled loops (`run` is timed with reuse=False, so repeated plans are simulated again):
 
-    times: CPU seconds of this process; load average 6.6 at the start, 9.0 at the end, on 2 cores
+    times: CPU seconds of this process; load average 0.2 at the start, 0.4 at the end, on 2 cores
     IRIDIUM 148 over Prague, 10 days from 2023-03-24T00:00:00Z, spid-ras, beamwidth 10 deg, 1 Hz: 72 passes, 50967 samples
-    (best of 3; first call, numba compilation included: 0.23 s for one pass)
+    (best of 3; first call, numba compilation included: 0.30 s for one pass)
     what                                                   total s   us/sample  naive/this
-    naive loop, normal                                      13.022      255.50       1.0 x
-    leosteer plan (find_passes + plan_passes), normal        0.127        2.49     102.6 x
-    leosteer plan, normal+flip+lead (naive x3)               1.798       35.27      21.7 x
-      look angles of the samples (PassSimulator)             0.068        1.34
-      heuristic plans, normal + flip                         0.140        2.75
-      PassSimulator.run, normal                              0.018        0.35
-      PassSimulator.run, flip                                0.018        0.36
-      PassSimulator.run, lead                                0.020        0.39
-    goal plan >= 30 x naive (normal): 102.6 x, met
-    goal kinematics + metrics < 1 us/sample/strategy: 0.368 us, met
+    naive loop, normal                                      10.550      206.99       1.0 x
+    leosteer plan (find_passes + plan_passes), normal        0.061        1.19     174.0 x
+    leosteer plan, normal+flip+lead (naive x3)               0.369        7.24      85.8 x
+      look angles of the samples (PassSimulator)             0.014        0.27
+      heuristic plans, normal + flip                         0.007        0.13
+      PassSimulator.run, normal                              0.006        0.11
+      PassSimulator.run, flip                                0.005        0.10
+      PassSimulator.run, lead                                0.005        0.10
+    goal plan >= 30 x naive (normal): 174.0 x, met
+    goal kinematics + metrics < 1 us/sample/strategy: 0.102 us, met
     samples out of the beam, normal: leosteer 0, naive 0 of 50967 (the naive model has no 1 deg quantisation and no end-stop-aware azimuth branch, so the counts need not match)
 
-Verdict of that run: plan (normal) is 103 x faster than the naive loop (goal 30 x: met); all
-three strategies together 22 x faster than three naive loops (lead searches up to 7 lead times
-on each geometry, so it does much more work than one naive loop); kinematics plus metrics
-0.37 us a sample a strategy (goal 1 us: met). The naive loop ran on all 72 passes (no
-extrapolation) at 256 us a sample, as DESIGN.md's 270 us.
+Verdict: plan (normal) is 174 x faster than the naive loop (goal 30 x: met); all three
+strategies together 86 x faster than three naive loops; kinematics plus metrics 0.10 us a sample
+a strategy (goal 1 us: met). The naive loop ran on all 72 passes (no extrapolation).
 """
 
 from __future__ import annotations
@@ -192,7 +191,7 @@ def build_plans(
 def time_runs(built: Sequence[tuple[PassSimulator, dict[str, CommandPlan]]]) -> dict[str, float]:
     per: dict[str, float] = {}
     for name in STRATEGIES:
-        per[name], _ = best_of(REPEATS, lambda n=name: [s.run(pl[n]) for s, pl in built])
+        per[name], _ = best_of(REPEATS, lambda n=name: [s.run(pl[n], reuse=False) for s, pl in built])
     return per
 
 

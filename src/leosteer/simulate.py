@@ -176,9 +176,11 @@ class PassSimulator:
             sim = min(sim, held, key=_rank)
         return sim
 
-    def run(self, plan: CommandPlan) -> Simulation:
+    def run(self, plan: CommandPlan, *, reuse: bool = True) -> Simulation:
         """Simulate a plan; plans with the same commands (a zenith flip of a pass that never
-        nears the zenith is the normal plan) are simulated once."""
+        nears the zenith is the normal plan) are simulated once unless reuse=False."""
+        if not reuse:
+            return self._run(plan)
         key = (self.scenario, plan.cmd_t_s.size, float(plan.cmd_az_deg.sum()),
                float(plan.cmd_el_deg.sum()))
         done = self._runs.get(key)
