@@ -16,6 +16,38 @@ from rich.table import Table
 from rich.text import Text
 
 from . import cli_common as cc
+from .cli_options import (
+    Accel,
+    AzRange,
+    AzRate,
+    Beam,
+    CacheDir,
+    Celestrak,
+    CelestrakUrl,
+    Config,
+    CriterionOpt,
+    Cycle,
+    Duration,
+    ElRange,
+    ElRate,
+    End,
+    Fmt,
+    Grid,
+    Horizon,
+    MinEl,
+    MotionOpt,
+    Output,
+    Quiet,
+    Resolution,
+    RotatorOpt,
+    SampleRate,
+    Sat,
+    Start,
+    StartPos,
+    StationOpt,
+    Tle,
+    Tolerance,
+)
 from .errors import LeosteerError
 from .fileio import atomic_open, atomic_write_text
 from .passes import Pass, find_passes
@@ -28,37 +60,6 @@ app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_
                   help="Plan, simulate and drive az-el antenna rotators for LEO satellites.")
 out_console = Console(highlight=False, soft_wrap=True)
 
-# Options shared by several commands (typer reads them from the annotations).
-Sat = Annotated[str | None, typer.Option("--satellite", "-s", help="Name or NORAD id.")]
-Tle = Annotated[str | None, typer.Option(help="TLE/OMM file (default: the bundled sample).")]
-Celestrak = Annotated[str | None, typer.Option(help="Download a CelesTrak GP GROUP or NORAD id.")]
-CacheDir = Annotated[str | None, typer.Option(help="CelesTrak cache folder.")]
-CelestrakUrl = Annotated[str | None, typer.Option(hidden=True)]
-StationOpt = Annotated[str | None, typer.Option(help="LAT,LON[,ALT_M] (deg, deg, m).")]
-Start = Annotated[str | None, typer.Option(help="ISO 8601; no offset means UTC.")]
-End = Annotated[str | None, typer.Option(help="ISO 8601; no offset means UTC.")]
-Duration = Annotated[float | None, typer.Option("--duration", help="Window length, hours.")]
-MinEl = Annotated[float | None, typer.Option("--min-elevation", help="Degrees.")]
-Horizon = Annotated[str | None, typer.Option(help="CSV of azimuth_deg,min_elevation_deg.")]
-Fmt = Annotated[str, typer.Option("--format", help="table, json or csv.")]
-Output = Annotated[str | None, typer.Option("-o", "--output", help="Write to FILE.")]
-Config = Annotated[str | None, typer.Option(help="Station file (TOML).")]
-Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
-RotatorOpt = Annotated[str | None, typer.Option(help="Preset name or FILE.toml.")]
-AzRate = Annotated[float | None, typer.Option(help="deg/s.")]
-ElRate = Annotated[float | None, typer.Option(help="deg/s.")]
-AzRange = Annotated[str | None, typer.Option(help="MIN:MAX deg.")]
-ElRange = Annotated[str | None, typer.Option(help="MIN:MAX deg.")]
-Resolution = Annotated[float | None, typer.Option(help="Command resolution, deg.")]
-Cycle = Annotated[float | None, typer.Option(help="Controller cycle, s.")]
-Tolerance = Annotated[float | None, typer.Option(help="Deg moved before a new command.")]
-MotionOpt = Annotated[str | None, typer.Option("--motion", help="simultaneous or sequential.")]
-Accel = Annotated[float | None, typer.Option(help="deg/s^2 on both axes.")]
-Beam = Annotated[float | None, typer.Option("--beamwidth", help="Half-power beamwidth, deg.")]
-StartPos = Annotated[str | None, typer.Option(help="AZ,EL or park (default: at AOS).")]
-CriterionOpt = Annotated[str, typer.Option("--criterion", help="angle or per-axis.")]
-Grid = Annotated[float, typer.Option("--grid", help="optimal: grid resolution, deg.")]
-SampleRate = Annotated[float, typer.Option("--sample-rate", help="Hz.")]
 
 FORMATS = ("table", "json", "csv")
 
@@ -114,12 +115,9 @@ def passes(satellite: Sat = None, tle: Tle = None, celestrak: Celestrak = None,
     """Predict the passes of a satellite over a station."""
     _check_format(fmt)
     cfg = cc.read_config(config)
-    catalog = cc.load_satellites(tle, celestrak, cache_dir, celestrak_url)
-    sat = cc.select(catalog, satellite)
-    st = cc.station_from(station, min_elevation, horizon, cfg)
-    start_s, end_s = cc.window_from(start, end, duration, catalog)
-    cc.epoch_notice(sat, start_s, end_s)
-    found = find_passes(sat, st, start_s, end_s)
+    catalog, sat, st, start_s, end_s, found = _passes_of(
+        cfg, satellite, tle, celestrak, cache_dir, celestrak_url, station, min_elevation,
+        horizon, start, end, duration)
     if fmt == "json":
         doc = {"satellite": _sat_dict(sat), "station": st.to_dict(),
                "passes": [p.to_dict() for p in found]}
@@ -132,6 +130,20 @@ def passes(satellite: Sat = None, tle: Tle = None, celestrak: Celestrak = None,
                  f"{cc.describe_window(start_s, end_s)}; {len(found)} passes; times UTC"
                  + ("; * = cut by the window" if any(p.partial for p in found) else ""))
         _emit(_render_table(_passes_table(found, title)), output)
+
+
+def _passes_of(cfg: dict[str, Any], satellite: str | None, tle: str | None,
+               celestrak: str | None, cache_dir: str | None, celestrak_url: str | None,
+               station: str | None, min_elevation: float | None, horizon: str | None,
+               start: str | None, end: str | None, duration: float | None
+               ) -> tuple[cc.Catalog, Any, Any, float, float, list[Pass]]:
+    """The satellite, station, window and passes that passes/plan/simulate share."""
+    catalog = cc.load_satellites(tle, celestrak, cache_dir, celestrak_url)
+    sat = cc.select(catalog, satellite)
+    st = cc.station_from(station, min_elevation, horizon, cfg)
+    start_s, end_s = cc.window_from(start, end, duration, catalog)
+    cc.epoch_notice(sat, start_s, end_s)
+    return catalog, sat, st, start_s, end_s, find_passes(sat, st, start_s, end_s)
 
 
 def _sat_dict(sat: Any) -> dict[str, Any]:
@@ -204,16 +216,13 @@ def plan(satellite: Sat = None, tle: Tle = None, celestrak: Celestrak = None,
     _check_format(fmt)
     names = parse_strategies(strategies)
     cfg = cc.read_config(config)
-    catalog = cc.load_satellites(tle, celestrak, cache_dir, celestrak_url)
-    sat = cc.select(catalog, satellite)
-    st = cc.station_from(station, min_elevation, horizon, cfg)
     opts = cc.RotatorOptions(rotator, az_rate, el_rate, az_range, el_range, resolution, cycle,
                              tolerance, motion, accel)
     scenario = cc.scenario_from(opts, cfg, beamwidth, sample_rate, start_position, criterion,
                                 grid)
-    start_s, end_s = cc.window_from(start, end, duration, catalog)
-    cc.epoch_notice(sat, start_s, end_s)
-    found = find_passes(sat, st, start_s, end_s)
+    catalog, sat, st, start_s, end_s, found = _passes_of(
+        cfg, satellite, tle, celestrak, cache_dir, celestrak_url, station, min_elevation,
+        horizon, start, end, duration)
     with cc.progress_bar(len(found), "simulating passes", quiet) as advance:
         result = plan_passes(sat, st, scenario, found, names, progress=advance)
     if fmt == "json":
@@ -273,16 +282,13 @@ def simulate(satellite: Sat = None, tle: Tle = None, celestrak: Celestrak = None
     _check_format(fmt)
     names = parse_strategies(strategy)
     cfg = cc.read_config(config)
-    catalog = cc.load_satellites(tle, celestrak, cache_dir, celestrak_url)
-    sat = cc.select(catalog, satellite)
-    st = cc.station_from(station, min_elevation, horizon, cfg)
     opts = cc.RotatorOptions(rotator, az_rate, el_rate, az_range, el_range, resolution, cycle,
                              tolerance, motion, accel)
     scenario = cc.scenario_from(opts, cfg, beamwidth, sample_rate, start_position, criterion,
                                 grid)
-    start_s, end_s = cc.window_from(start, end, duration, catalog)
-    cc.epoch_notice(sat, start_s, end_s)
-    found = find_passes(sat, st, start_s, end_s)
+    catalog, sat, st, start_s, end_s, found = _passes_of(
+        cfg, satellite, tle, celestrak, cache_dir, celestrak_url, station, min_elevation,
+        horizon, start, end, duration)
     chosen = list(enumerate(found, start=1))
     if pass_number is not None:
         if not (1 <= pass_number <= len(found)):

@@ -5,8 +5,7 @@ pass as `plan` does and hands its commands to `leosteer.drivers.tracker.Tracker`
 reads a record and hands it to `leosteer.verify`. Bad input is LeosteerError (one line, exit 2);
 a track that ends badly (stall, lost link, error) prints one line and exits 1, Ctrl-C/SIGTERM 130.
 
-The shared option types are declared here again rather than imported from `leosteer.cli`, which
-imports this module while it is itself being imported.
+The option types shared with `plan` come from `leosteer.cli_options`.
 """
 
 from __future__ import annotations
@@ -28,6 +27,33 @@ import typer
 
 from . import __version__, kinematics
 from . import cli_common as cc
+from .cli_options import (
+    Accel,
+    AzRange,
+    AzRate,
+    Beam,
+    CacheDir,
+    Celestrak,
+    Config,
+    CriterionOpt,
+    Cycle,
+    Duration,
+    ElRange,
+    ElRate,
+    End,
+    Grid,
+    Horizon,
+    MinEl,
+    MotionOpt,
+    Output,
+    Resolution,
+    RotatorOpt,
+    Sat,
+    Start,
+    StationOpt,
+    Tle,
+    Tolerance,
+)
 from .drivers import emulator as emu
 from .drivers.base import RotatorDriver
 from .drivers.rot2prog import DEFAULT_BAUD, PULSES_PER_DEGREE, VARIANTS, Variant
@@ -105,32 +131,6 @@ def emulate(
     )
 
 
-# --- options shared with `plan` (see the module docstring) ---------------------------------
-Sat = Annotated[str | None, typer.Option("--satellite", "-s", help="Name or NORAD id.")]
-Tle = Annotated[str | None, typer.Option(help="TLE/OMM file (default: the bundled sample).")]
-Celestrak = Annotated[str | None, typer.Option(help="Download a CelesTrak GP GROUP or NORAD id.")]
-CacheDir = Annotated[str | None, typer.Option(help="CelesTrak cache folder.")]
-StationOpt = Annotated[str | None, typer.Option(help="LAT,LON[,ALT_M] (deg, deg, m).")]
-Start = Annotated[str | None, typer.Option(help="ISO 8601; no offset means UTC.")]
-End = Annotated[str | None, typer.Option(help="ISO 8601; no offset means UTC.")]
-Duration = Annotated[float | None, typer.Option("--duration", help="Window length, hours.")]
-MinEl = Annotated[float | None, typer.Option("--min-elevation", help="Degrees.")]
-Horizon = Annotated[str | None, typer.Option(help="CSV of azimuth_deg,min_elevation_deg.")]
-Config = Annotated[str | None, typer.Option(help="Station file (TOML).")]
-RotatorOpt = Annotated[str | None, typer.Option(help="Preset name or FILE.toml.")]
-AzRate = Annotated[float | None, typer.Option(help="deg/s.")]
-ElRate = Annotated[float | None, typer.Option(help="deg/s.")]
-AzRange = Annotated[str | None, typer.Option(help="MIN:MAX deg.")]
-ElRange = Annotated[str | None, typer.Option(help="MIN:MAX deg.")]
-Resolution = Annotated[float | None, typer.Option(help="Command resolution, deg.")]
-Cycle = Annotated[float | None, typer.Option(help="Controller cycle, s.")]
-Tolerance = Annotated[float | None, typer.Option(help="Deg moved before a new command.")]
-MotionOpt = Annotated[str | None, typer.Option("--motion", help="simultaneous or sequential.")]
-Accel = Annotated[float | None, typer.Option(help="deg/s^2 on both axes.")]
-Beam = Annotated[float | None, typer.Option("--beamwidth", help="Half-power beamwidth, deg.")]
-CriterionOpt = Annotated[str, typer.Option("--criterion", help="angle or per-axis.")]
-Grid = Annotated[float, typer.Option("--grid", help="optimal: grid resolution, deg.")]
-Output = Annotated[str | None, typer.Option("-o", "--output", help="Write to FILE.")]
 
 EXIT_FAILED = 1  # the pass did not complete: stall, lost link, error (a compare that differs)
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as a shell reports SIGINT
