@@ -13,13 +13,15 @@ Found on the 2-core development machine, otherwise idle (2026-12-14),
 `python bench/bench_optimal.py`:
 
     pass: 908 s, max el 83.3 deg
-    optimal 1 deg grid (721 x 181 cells, 910 stages): 1.41 s per pass; brute-force neighbour DP, forward pass alone: 13.81 s (ratio 9.8x)
-    optimal 0.5 deg grid (1441 x 361 cells, 910 stages): 8.33 s per pass
-    sweep 6 x 4 over 22 passes (3 days), heuristics: 0.91 s; naive plan_passes per combination 2.52 s (ratio 2.8x, 1.7 ms per pass and combination)
+    optimal 1 deg grid (721 x 181 cells, 910 stages): 1.17 s per pass; brute-force neighbour DP, forward pass alone: 12.98 s (ratio 11.0x)
+    optimal 0.5 deg grid (1441 x 361 cells, 910 stages): 9.26 s per pass
+    sweep 6 x 4 over 22 passes (3 days), heuristics: 1.13 s; naive plan_passes per combination 2.43 s (ratio 2.1x, 2.1 ms per pass and combination)
 
-The 1 s goal for the 1 deg grid is not met (1.1-1.4 s over several runs); the filter is about
-two thirds of the time. Not tried yet: pruning cells whose cost already exceeds the best
-heuristic's, which would shrink each stage to a small box around the satellite on easy passes.
+The 1 s goal for the 1 deg grid is not met (1.2-1.4 s over several runs, 1.1 s at best). Of a
+run, the van Herk filter is about 60 %, the transposing copy between the two axis passes 20 %,
+the stage cost 10 %; the backtracking recomputes most stages once from the checkpoints. Not
+tried yet: a filter along the contiguous axis (no transpose), and pruning cells whose cost
+already exceeds the best heuristic's (a small box around the satellite on easy passes).
 """
 
 from __future__ import annotations

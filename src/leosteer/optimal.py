@@ -183,23 +183,43 @@ def stage_cost(
         tel = math.radians(t_el_deg[m])
         tz = math.sin(tel)
         horiz = sa * (math.cos(tel) * math.sin(taz)) + ca * (math.cos(tel) * math.cos(taz))
+        loss_w = w * loss_per_chord2
+        out_w = w * outage_cost
+        if not per_axis:
+            _add_angle_cost(out, transposed, ce, se, horiz, tz, cos_hb, loss_w, out_w)
+            continue
         # today's trackers' per-axis test, in the joint angles of the cell's side of the zenith
         d_az_near = np.abs((t_az_deg[m] - az_deg + 180.0) % 360.0 - 180.0)
         d_az_over = np.abs((t_az_deg[m] - az_deg) % 360.0 - 180.0)
         over = el_deg > 90.0
         d_el = np.where(over, np.abs(180.0 - t_el_deg[m] - el_deg), np.abs(t_el_deg[m] - el_deg))
-        loss_w = w * loss_per_chord2
-        out_w = w * outage_cost
         for a in range(out.shape[0]):
             for b in range(out.shape[1]):
                 j, i = (b, a) if transposed else (a, b)
                 dot = ce[j] * horiz[i] + se[j] * tz
-                if per_axis:
-                    d_az = d_az_over[i] if over[j] else d_az_near[i]
-                    inside = max(d_az, d_el[j]) <= half_beam_deg
-                else:
-                    inside = dot >= cos_hb
+                d_az = d_az_over[i] if over[j] else d_az_near[i]
+                inside = max(d_az, d_el[j]) <= half_beam_deg
                 out[a, b] += loss_w * (2.0 - 2.0 * dot) if inside else out_w
+
+
+@numba.njit(cache=True)
+def _add_angle_cost(out: np.ndarray, transposed: bool, ce: np.ndarray, se: np.ndarray,
+                    horiz: np.ndarray, tz: float, cos_hb: float, loss_w: float,
+                    out_w: float) -> None:
+    """The true-angle criterion's stage cost, with the loop order fixed so that the inner loop
+    runs along contiguous memory and compiles to vector instructions."""
+    if transposed:  # out is (n_az, n_el)
+        for i in range(out.shape[0]):
+            h = horiz[i]
+            for j in range(out.shape[1]):
+                dot = ce[j] * h + se[j] * tz
+                out[i, j] += loss_w * (2.0 - 2.0 * dot) if dot >= cos_hb else out_w
+    else:  # out is (n_el, n_az)
+        for j in range(out.shape[0]):
+            c, st = ce[j], se[j] * tz
+            for i in range(out.shape[1]):
+                dot = c * horiz[i] + st
+                out[j, i] += loss_w * (2.0 - 2.0 * dot) if dot >= cos_hb else out_w
 
 
 @numba.njit(cache=True)
