@@ -324,10 +324,10 @@ def _emit_simulations(runs: list[tuple[int, Pass, Simulation, dict[str, Simulati
         _emit(json.dumps(doc, indent=2) + "\n", output)
         return
     table = Table(title=f"{sat.name}: simulated strategy per pass; times UTC",
-                  title_justify="left")
-    for col in ("#", "AOS (UTC)", "max el", "strategy", "lost s", "longest s", "max err",
-                "rms err", "az travel", "commands"):
-        table.add_column(col, justify="right")
+                  title_justify="left", box=box.SIMPLE_HEAD)
+    for col in ("#", "AOS (UTC)", "max el", "strategy", "lost s", "longest", "max err",
+                "rms err", "az trav", "cmds"):
+        table.add_column(col, justify="right", no_wrap=True)
     for i, p, s, _ in runs:
         m = s.metrics
         table.add_row(str(i), format_utc(p.aos_s), f"{p.max_elevation_deg:.1f}", s.strategy,
