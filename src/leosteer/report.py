@@ -84,8 +84,8 @@ def describe_inputs(
         ),
         "rotator": (
             f"{caps.name}: az {caps.az_min_deg:g}..{caps.az_max_deg:g} deg at "
-            f"{caps.az_rate_deg_s:g} deg/s, el {caps.el_min_deg:g}..{caps.el_max_deg:g}"
-            f" deg at {caps.el_rate_deg_s:g} deg/s, resolution {caps.resolution_deg:g}"
+            f"{caps.az_rate_deg_s:.3g} deg/s, el {caps.el_min_deg:g}..{caps.el_max_deg:g}"
+            f" deg at {caps.el_rate_deg_s:.3g} deg/s, resolution {caps.resolution_deg:g}"
             f" deg, {caps.motion}, cycle {caps.cycle_s:g} s"
         ),
         "beamwidth": (
