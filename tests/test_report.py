@@ -218,7 +218,7 @@ def no_browser(message: str) -> None:
 
 def launch_chromium(playwright):
     if not CHROMIUM.exists():
-        no_browser(f"{CHROMIUM} is missing; install Debian's chromium (.ci/install-browser)")
+        no_browser(f"{CHROMIUM} is missing; install Debian's chromium (.ci/run does: apt-get install chromium)")
     return playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
 
 
