@@ -16,33 +16,40 @@ What it measures, all in one run on the same machine:
 Goal (issue 7): under 30 s and under 2 GB on this 2-core machine.
 
 Found (2026-12-14, this 2-core machine, nothing else running;
-`.venv/bin/python bench/bench_survey.py`):
+`.venv/bin/python bench/bench_survey.py`; times include starting the local cluster):
 
     catalog: 7417 satellites (1 skipped), window 24 h, strategies normal,flip, 1 Hz, rotator spid-ras, beamwidth 10 deg
-       1000 satellites, 2 workers:     9.9 s
-       2000 satellites, 2 workers:    17.1 s
-       4000 satellites, 2 workers:    26.4 s
-       7417 satellites, 2 workers:    44.9 s
-       1000 satellites, 1 workers:    15.0 s
+       1000 satellites, 2 workers:    10.8 s
+       2000 satellites, 2 workers:    16.6 s
+       4000 satellites, 2 workers:    23.6 s
+       7417 satellites, 2 workers:    47.4 s
+       1000 satellites, 1 workers:    18.5 s
 
     satellites workers   time s  passes     samples us/sample us/strategy-sample  x naive
-          1000       1     15.0    6118     8679769     1.731              0.866      130
-          1000       2      9.9    6118     8679769     1.136              0.568      198
-          2000       2     17.1   12282    16706508     1.021              0.510      220
-          4000       2     26.4   24664    32421287     0.815              0.408      276
-          7417       2     44.9   45767    59388927     0.756              0.378      297
+          1000       1     18.5    6118     8679769     2.127              1.063       95
+          1000       2     10.8    6118     8679769     1.240              0.620      163
+          2000       2     16.6   12282    16706508     0.993              0.497      203
+          4000       2     23.6   24664    32421287     0.727              0.364      278
+          7417       2     47.4   45767    59388927     0.798              0.399      253
 
-    naive skyfield loop: 225 us per sample, measured on 19112 samples of 5 satellites; extrapolated to the 7417 satellites' 59388927 samples: 3.7 h (target only, no rotator)
-    whole catalog: 44.9 s on 2 workers (goal 30 s: NOT met); peak memory 258 MB (goal 2048 MB: met)
+    naive skyfield loop: 202 us per sample, measured on 19112 samples of 5 satellites; extrapolated to the 7417 satellites' 59388927 samples: 3.3 h (target only, no rotator)
+    whole catalog: 47.4 s on 2 workers (goal 30 s: NOT met); peak memory 265 MB (goal 2048 MB: met)
 
-The first version (chunked precomputation, exact SGP4 per sample, a 380-plane flip search) took
-307 s for the whole catalog. What brought it to 45 s: SGP4 at 10 s nodes with a compiled Hermite
-interpolation of the topocentric track, compiled off-boresight and metric loops, a least-squares
-flip plane, identical plans simulated once, 64-satellite tasks. What is left: about 0.65 ms of
-numpy and Python per pass (45,767 passes) and 24 M samples of geostationary satellites that stay
-up all day; a task in a Dask worker also runs some 60 % slower than the same task in-process
-(measured; not explained: the worker's MALLOC_TRIM_THRESHOLD_ and switch interval were ruled
-out). The 30 s goal would need the per-pass heuristics batched across passes.
+The same whole catalog in one process (`run_survey(..., workers=None)`) took 50.2 s. An earlier
+run of this script gave 44.9 s on 2 workers. The first version (chunked precomputation, exact
+SGP4 per sample, a 380-plane flip search) took 307 s.
+
+What brought it down: SGP4 at 10 s nodes with a compiled Hermite interpolation of the
+topocentric track, compiled off-boresight and metric loops, a least-squares flip plane,
+identical plans simulated once, 64-satellite tasks, and glibc malloc settings for the workers
+(Dask's MALLOC_TRIM_THRESHOLD_ had tripled a task's page faults).
+
+What is left, and why the 30 s goal is not met:
+- about 0.65 ms of numpy and Python per pass (45,767 passes);
+- 24 M samples of geostationary satellites that stay up all day;
+- two workers gain little over one process at this scale (47 s against 50 s), although two
+  copies of the same work in two plain processes run nearly in parallel here. Not explained.
+Reaching the goal would need the per-pass heuristics batched across passes.
 """
 
 from __future__ import annotations

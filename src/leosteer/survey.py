@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 TleRecord = tuple[str, str, str]  # name, line 1, line 2
 FAST_STRATEGIES = ("normal", "flip")
 DEFAULT_SURVEY_STRATEGIES = ("normal", "flip")
+WORKER_MMAP_THRESHOLD_BYTES = 32 * 2**20
 DEFAULT_BATCH_SATS = 64  # one task: small enough that two workers finish close together
 SUMMARY_NAME = "_summary.csv"  # '_' so that pyarrow's dataset readers skip it
 
@@ -396,7 +397,20 @@ def dask_client(workers: int | None, scheduler: str | None) -> Any:
     n = workers or 1
     if n < 1:
         raise LeosteerError(f"--workers {n} must be at least 1")
+    import dask
+
+    # Dask starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also turns off glibc's
+    # adaptive mmap threshold: every array over 128 KiB is then mmapped and unmapped afresh,
+    # and a task took 3x the page faults and 70 % more time than in this process (measured:
+    # 745,000 minor faults against 222,000 for 8 tasks). A 32 MiB mmap threshold and a trim
+    # threshold above it bring the faults down to hundreds; memory stays bounded by the batch.
     with (
+        dask.config.set({
+            "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_":
+                str(WORKER_MMAP_THRESHOLD_BYTES),
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
+                str(4 * WORKER_MMAP_THRESHOLD_BYTES),
+        }),
         LocalCluster(
             n_workers=n,
             processes=True,
