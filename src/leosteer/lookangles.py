@@ -23,8 +23,6 @@ from skyfield.sgp4lib import theta_GMST1982
 from .station import Station
 from .timescale import DAY_S, dut1_s, jd_utc_split
 
-SECONDS_PER_DAY = DAY_S
-
 
 @dataclass(frozen=True)
 class LookAngles:

@@ -24,6 +24,7 @@ from .passes import Pass
 from .rotator import RotatorCaps
 from .station import Station
 from .strategies import FLIP_GEOMETRIES, CommandPlan, heuristic_plan, lead_candidates_s
+from .timescale import format_utc
 
 MAX_SAMPLE_RATE_HZ = 100.0
 
@@ -73,8 +74,6 @@ class Metrics:
     geometry: str
 
     def to_dict(self) -> dict[str, Any]:
-        from .timescale import format_utc
-
         return {
             "outage_s": round(self.outage_s, 3),
             "longest_outage_s": round(self.longest_outage_s, 3),
@@ -325,8 +324,6 @@ class WindowPlan:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        from .timescale import format_utc
-
         sc = self.scenario
         return {
             "satellite": {"name": self.satellite.name, "norad_id": self.satellite.norad_id,

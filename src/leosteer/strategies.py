@@ -160,11 +160,6 @@ def choose_az_branch(az_deg: np.ndarray, caps: RotatorCaps,
     return place_on_branch(az_deg, caps, prefer_start_deg, overflow)[0]
 
 
-def fits_one_branch(az_deg: np.ndarray, caps: RotatorCaps) -> bool:
-    """Whether the unwrapped track fits the azimuth range on some branch."""
-    return place_on_branch(az_deg, caps)[1]
-
-
 def geometry_feasible(geometry: str, caps: RotatorCaps) -> bool:
     return geometry == "normal" or caps.can_flip
 
